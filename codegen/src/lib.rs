@@ -1,0 +1,4 @@
+//! kanegen: Kane's-method derivation and kernel generation for flexible beams
+//! on moving bases.
+
+pub mod ast;

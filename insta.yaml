@@ -1,0 +1,4 @@
+test:
+  unreferenced: reject
+behavior:
+  force_update: false

@@ -1,0 +1,363 @@
+//! The derived system: the term table that the generator (`kanegen`) derives
+//! from a model description and that everything downstream consumes.
+//!
+//! This module is the contract between the build-time generator and the
+//! run-time crate. It lives here, in the light part of the runtime (no
+//! solver), so that the generator can depend on it without pulling in any
+//! integrator, and so that the generic (dynamic-size) path can evaluate a
+//! derived system read back from its JSON form.
+//!
+//! # Conventions
+//!
+//! One [`EquationFamily`] per deformation field `a` (the field whose
+//! generalized speed `qdot_{a,i}` the Kane partial velocity is taken with
+//! respect to); row index `i` runs over that field's modes. Every equation
+//! reads
+//!
+//! ```text
+//! sum_{terms t, kind != Forcing}  motion_t * sum_j kernel_t[i, j] * d^k q_{b_t, j}/dt^k
+//!     = sum_{terms t, kind == Forcing} motion_t * kernel_t[i]
+//! ```
+//!
+//! i.e. mass, gyroscopic and stiffness terms are stated on the left-hand side
+//! exactly as they come out of `int rho (dvP/dqdot_i) . aP + dU/dq_i = 0`,
+//! and forcing terms are the negated coordinate-free remainder moved to the
+//! right.
+//!
+//! A [`Kernel`] is a spatial integral (or a point evaluation) whose integrand
+//! is a weight polynomial in `x` and the model's constants times a product of
+//! mode functions (indexed `i` or `j`) and nested integrals `int_0^x`.
+//!
+//! The JSON form of [`DerivedSystem`] (serde, field names as below) is the
+//! documented machine-readable schema of `kanegen audit --format json`.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// A rational number `num/den` in lowest terms with `den > 0`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Rational {
+    /// Numerator.
+    pub num: i64,
+    /// Denominator, always positive.
+    pub den: i64,
+}
+
+impl Rational {
+    /// Zero.
+    pub const ZERO: Rational = Rational { num: 0, den: 1 };
+    /// One.
+    pub const ONE: Rational = Rational { num: 1, den: 1 };
+
+    /// `num/den` reduced to lowest terms.
+    ///
+    /// # Panics
+    /// Panics if `den == 0` (a generator bug, never a user input).
+    #[must_use]
+    pub fn new(num: i64, den: i64) -> Rational {
+        assert!(den != 0, "rational with zero denominator");
+        let g = gcd(num.unsigned_abs(), den.unsigned_abs()).max(1) as i64;
+        let s = if den < 0 { -1 } else { 1 };
+        Rational {
+            num: s * num / g,
+            den: s * den / g,
+        }
+    }
+
+    /// The value as `f64`.
+    #[must_use]
+    pub fn to_f64(self) -> f64 {
+        self.num as f64 / self.den as f64
+    }
+
+    /// Whether this is zero.
+    #[must_use]
+    pub fn is_zero(self) -> bool {
+        self.num == 0
+    }
+}
+
+fn gcd(mut a: u64, mut b: u64) -> u64 {
+    while b != 0 {
+        let t = a % b;
+        a = b;
+        b = t;
+    }
+    a
+}
+
+impl fmt::Display for Rational {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.den == 1 {
+            write!(f, "{}", self.num)
+        } else {
+            write!(f, "{}/{}", self.num, self.den)
+        }
+    }
+}
+
+/// The whole derived, linearized system of one model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DerivedSystem {
+    /// Model name, from the description.
+    pub model: String,
+    /// Names of the model's constants (beam properties, hub offset, ...), in
+    /// declaration order. Values are supplied when kernels are evaluated.
+    pub constants: Vec<String>,
+    /// The prescribed motion signals, in the order `w1 w2 w3 v1 v2 v3` of the
+    /// description's frame declaration (their names may differ).
+    pub signals: Vec<String>,
+    /// The deformation fields that carry generalized coordinates, in
+    /// declaration order; the full coordinate vector concatenates them.
+    pub fields: Vec<FieldInfo>,
+    /// The upper end of the body's domain `0..upper` (usually the constant `L`).
+    pub domain_upper: WeightPoly,
+    /// One equation family per field, same order as `fields`.
+    pub equations: Vec<EquationFamily>,
+    /// Physical outputs (tip displacements), as polynomials of degree at most
+    /// two in the coordinates.
+    pub outputs: Vec<Output>,
+}
+
+/// A deformation field expanded in a mode family.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FieldInfo {
+    /// Field name (`s`, `u1`, `u2`, ...).
+    pub name: String,
+    /// Mode family name (`axial`, `bending`, `polynomial`, or a user family).
+    pub family: String,
+    /// Name of the mode-count parameter in the description (`mu1`, ...).
+    pub count: String,
+    /// Direction of the field in the frame basis (0, 1, 2), if it is a pure
+    /// displacement component; used to label equation families.
+    pub direction: Option<u8>,
+    /// Highest `x`-derivative of this field's modes that any kernel uses.
+    pub max_derivative: u8,
+}
+
+/// All terms of the equations generated by the partial velocities of one field.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EquationFamily {
+    /// The field whose generalized speeds define these equations.
+    pub field: String,
+    /// The terms, sorted canonically (kind, coordinate, kernel).
+    pub terms: Vec<Term>,
+}
+
+/// What a term contributes, in the vocabulary of structural dynamics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TermKind {
+    /// Multiplies a generalized acceleration; motion factor is constant.
+    Mass,
+    /// Multiplies a generalized speed with a motion-dependent factor
+    /// (Coriolis coupling).
+    Gyroscopic,
+    /// Multiplies a generalized speed with a constant factor.
+    Damping,
+    /// Multiplies a coordinate with a constant factor (elastic stiffness).
+    Stiffness,
+    /// Multiplies a coordinate with a motion-dependent factor (centrifugal
+    /// softening, geometric stiffening, angular-acceleration coupling).
+    StiffnessCorrection,
+    /// Coordinate-free: the right-hand side.
+    Forcing,
+}
+
+impl TermKind {
+    /// Lower-case name used in audits.
+    #[must_use]
+    pub fn label(self) -> &'static str {
+        match self {
+            TermKind::Mass => "mass",
+            TermKind::Gyroscopic => "gyroscopic",
+            TermKind::Damping => "damping",
+            TermKind::Stiffness => "stiffness",
+            TermKind::StiffnessCorrection => "stiffness correction",
+            TermKind::Forcing => "forcing",
+        }
+    }
+}
+
+/// A reference to the coordinates of one field, differentiated in time.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct CoordRef {
+    /// Field name.
+    pub field: String,
+    /// Time-derivative order: 0 = `q`, 1 = `qdot`, 2 = `qddot`.
+    pub order: u8,
+}
+
+/// One term of an equation family.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Term {
+    /// Kind of term.
+    pub kind: TermKind,
+    /// The coordinates it multiplies (summed over their index `j`); `None`
+    /// for forcing.
+    pub coordinate: Option<CoordRef>,
+    /// The motion factor: a polynomial in the prescribed signals.
+    pub motion: MotionPoly,
+    /// The spatial kernel, evaluated for row `i` (and column `j`).
+    pub kernel: Kernel,
+}
+
+/// A prescribed motion signal or one of its time derivatives.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct SignalRef {
+    /// Position in [`DerivedSystem::signals`] (0..6).
+    pub signal: u8,
+    /// Time-derivative order (0 = the signal, 1 = its rate).
+    pub derivative: u8,
+}
+
+/// `coeff * prod signal^power`.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct MotionMonomial {
+    /// Rational coefficient.
+    pub coeff: Rational,
+    /// Signal factors with their powers, sorted, no duplicates.
+    pub factors: Vec<(SignalRef, u32)>,
+}
+
+/// A polynomial in the motion signals.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, Default)]
+pub struct MotionPoly {
+    /// Monomials, sorted, no two with the same factors, none zero.
+    pub terms: Vec<MotionMonomial>,
+}
+
+impl MotionPoly {
+    /// Whether the polynomial has no signal factor at all (a pure number).
+    #[must_use]
+    pub fn is_constant(&self) -> bool {
+        self.terms.iter().all(|m| m.factors.is_empty())
+    }
+
+    /// Evaluate for signal values `values[signal][derivative]`.
+    #[must_use]
+    pub fn eval(&self, values: &[[f64; 2]]) -> f64 {
+        self.terms
+            .iter()
+            .map(|m| {
+                m.factors.iter().fold(m.coeff.to_f64(), |acc, (s, p)| {
+                    acc * values[s.signal as usize][s.derivative as usize].powi(*p as i32)
+                })
+            })
+            .sum()
+    }
+}
+
+/// `coeff * x^x_power * prod constant^power`.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct WeightMonomial {
+    /// Rational coefficient.
+    pub coeff: Rational,
+    /// Power of the spatial variable.
+    pub x_power: u32,
+    /// Constants (by name) with their powers, sorted, no duplicates.
+    pub constants: Vec<(String, u32)>,
+}
+
+/// A polynomial in the spatial variable and the model's constants.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, Default)]
+pub struct WeightPoly {
+    /// Monomials, sorted, no two alike, none zero.
+    pub terms: Vec<WeightMonomial>,
+}
+
+impl WeightPoly {
+    /// Evaluate at `x`, looking constants up with `constant`.
+    pub fn eval(&self, x: f64, constant: &impl Fn(&str) -> f64) -> f64 {
+        self.terms
+            .iter()
+            .map(|m| {
+                let mut v = m.coeff.to_f64() * x.powi(m.x_power as i32);
+                for (c, p) in &m.constants {
+                    v *= constant(c).powi(*p as i32);
+                }
+                v
+            })
+            .sum()
+    }
+
+    /// Whether the polynomial depends on `x`.
+    #[must_use]
+    pub fn depends_on_x(&self) -> bool {
+        self.terms.iter().any(|m| m.x_power > 0)
+    }
+}
+
+/// Which index a mode factor carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Index {
+    /// The equation (row) index.
+    I,
+    /// The coordinate (column) index.
+    J,
+}
+
+/// `d^derivative phi_{field, index} / dx^derivative`, at the integration variable.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct ModeFactor {
+    /// The field whose mode family supplies the function.
+    pub field: String,
+    /// Row or column index.
+    pub index: Index,
+    /// `x`-derivative order.
+    pub derivative: u8,
+}
+
+/// `int_0^{outer variable} weight(s) * prod modes(s) * prod nested(s) ds`.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Integrand {
+    /// Weight polynomial in the integration variable and the constants.
+    pub weight: WeightPoly,
+    /// Mode factors, sorted.
+    pub modes: Vec<ModeFactor>,
+    /// Nested integrals `int_0^s`, sorted.
+    pub nested: Vec<Integrand>,
+}
+
+/// Where a kernel is evaluated.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Domain {
+    /// `int_0^{domain_upper} ... dx` over the whole body.
+    Integral,
+    /// Evaluated at the point `x = at` (a polynomial of constants): point masses.
+    Point {
+        /// Position of the point.
+        at: WeightPoly,
+    },
+}
+
+/// A spatial kernel: a definite integral over the body or a point value.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Kernel {
+    /// Integral over the body or point evaluation.
+    pub domain: Domain,
+    /// The integrand (for a point, the expression evaluated there; a nested
+    /// integral at a point `p` runs over `0..p`).
+    pub integrand: Integrand,
+}
+
+/// A physical output: a polynomial of degree <= 2 in the coordinates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Output {
+    /// Output name (`tip_u1`, `tip_u2`, `tip_u3`).
+    pub name: String,
+    /// Terms; each multiplies zero, one or two coordinate vectors.
+    pub terms: Vec<OutputTerm>,
+}
+
+/// `coeff * sum_{i,j} kernel[i,j] * q_{a,i} * q_{b,j}` (or fewer coordinates).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OutputTerm {
+    /// Coordinates multiplied: the first carries index `i`, the second `j`.
+    pub coordinates: Vec<CoordRef>,
+    /// Spatial kernel (usually a point evaluation, or a definite integral
+    /// for HDV's axial shortening).
+    pub kernel: Kernel,
+}
