@@ -1,4 +1,117 @@
 //! kanegen: Kane's-method derivation and kernel generation for flexible beams
 //! on moving bases.
+//!
+//! The pipeline is a chain of named phases, one module each:
+//! [`parse`] (description text to [`ast`]) → [`check`] (names, types,
+//! smoothness; all problems reported together) → [`derive`] (partial
+//! velocities, acceleration, Kane's integrands, symbolically with [`sym`]) →
+//! [`linearize`] (collection into the term table [`ir::DerivedSystem`]) →
+//! [`audit`] (equations for people and tools).
 
 pub mod ast;
+pub mod audit;
+pub mod derive;
+pub mod linearize;
+pub mod sym;
+
+pub use kanegen_runtime::ir;
+
+use std::path::Path;
+
+/// Everything derived from one description.
+#[derive(Clone, Debug)]
+pub struct Derivation {
+    /// The term table.
+    pub system: ir::DerivedSystem,
+    /// The symbolic kinematics behind it (for audits).
+    pub kinematics: derive::Kinematics,
+    /// The description file it came from, if any (for `cargo:rerun-if-changed`).
+    pub source_path: Option<std::path::PathBuf>,
+}
+
+/// Errors of the generator, each naming where the problem is.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The description does not parse, does not check, or cannot be derived.
+    #[error("{0}")]
+    Description(Box<diagnostic::Diagnostics>),
+    /// A model name that is neither shipped nor a readable file.
+    #[error("unknown model `{name}`: expected one of {shipped:?} or a path to a description file")]
+    UnknownModel {
+        /// What was asked for.
+        name: String,
+        /// The shipped model names.
+        shipped: Vec<String>,
+    },
+    /// The derived equations cannot be put in the term table's form.
+    #[error("model `{model}`: {message}")]
+    Linearize {
+        /// Model name.
+        model: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+pub(crate) fn ast_count_text(fd: &ast::FieldDecl) -> String {
+    match &fd.count {
+        ast::ModeCount::Param(n) => n.text.clone(),
+        ast::ModeCount::Fixed(k, _) => k.to_string(),
+    }
+}
+
+/// Derive a model from description text. `file` names it in diagnostics.
+///
+/// # Errors
+/// Every problem of the description, rendered with file, line, column and a
+/// caret, or a failure to collect the equations.
+pub fn derive_source(source: &str, file: &str) -> Result<Derivation, Error> {
+    let model = parse::parse_str(source, file).map_err(|d| Error::Description(Box::new(d)))?;
+    check::check(&model, &kanegen_runtime::modes::family_max_derivative)
+        .map_err(|d| Error::Description(Box::new(d)))?;
+    let kin = derive::derive(&model).map_err(|errs| {
+        let mut d = diagnostic::Diagnostics::new(file, source);
+        for e in errs {
+            d.push(diagnostic::Diagnostic::new(e.message, e.span));
+        }
+        Error::Description(Box::new(d))
+    })?;
+    let system = linearize::linearize(&kin).map_err(|message| Error::Linearize {
+        model: kin.names.model.clone(),
+        message,
+    })?;
+    Ok(Derivation {
+        system,
+        kinematics: kin,
+        source_path: None,
+    })
+}
+
+/// Derive a shipped model by name (`cl`, `hdv`) or a description file by path.
+///
+/// # Errors
+/// An unknown name or unreadable file, or any problem of the description.
+pub fn derive_model(name_or_path: &str) -> Result<Derivation, Error> {
+    if let Some(src) = models::shipped(name_or_path) {
+        return derive_source(src, &format!("<shipped model `{name_or_path}`>"));
+    }
+    let path = Path::new(name_or_path);
+    match std::fs::read_to_string(path) {
+        Ok(src) => {
+            let mut d = derive_source(&src, name_or_path)?;
+            d.source_path = Some(path.to_path_buf());
+            Ok(d)
+        }
+        Err(_) => Err(Error::UnknownModel {
+            name: name_or_path.to_string(),
+            shipped: models::SHIPPED.iter().map(|s| (*s).to_string()).collect(),
+        }),
+    }
+}
+pub mod check;
+pub mod diagnostic;
+pub mod models;
+pub mod parse;
+pub mod scene;
+pub mod specialize;

@@ -1,0 +1,558 @@
+//! The `derive` phase: from a checked description to Kane's generalized
+//! forces, symbolically.
+//!
+//! 1. Lower the description's expressions to symbolic scalars and vectors
+//!    ([`crate::sym`]): fields become mode sums `phi_{f,n}(x) q_{f,n}`.
+//! 2. Compose the velocity of the generic point (given, or
+//!    `vO + w x (r + u) + dA(u)/dt`), its partial velocities with respect to
+//!    each field's generalized speeds, and its acceleration `dN(vP)/dt`.
+//! 3. Form, per field `a`, the integrands of Kane's equation
+//!    `int rho (dvP/dqdot_{a,i}) . aP dx + sum_points m (dvP/dqdot_{a,i}) . aP
+//!    + int dU'/dq_{a,i} dx = 0` (`U'` the strain energy density).
+//!
+//! Nothing here knows the seed paper's beam: every model-specific fact comes
+//! from the description. Collection into the term table is `linearize`'s job.
+
+use crate::ast::{self, BinOp, Expr as AstExpr, HandMode, HandTarget, Velocity};
+use crate::sym::{Atom, Expr, Idx, Q, Vector};
+use proc_macro2::Span;
+use std::collections::HashMap;
+
+/// A problem found while lowering a description that the checker let pass
+/// (the checker catches most; this is the backstop that keeps `derive` from
+/// panicking on anything).
+#[derive(Clone, Debug)]
+pub struct DeriveError {
+    /// What is wrong.
+    pub message: String,
+    /// Where.
+    pub span: Span,
+}
+
+fn err<T>(span: Span, message: impl Into<String>) -> Result<T, DeriveError> {
+    Err(DeriveError {
+        message: message.into(),
+        span,
+    })
+}
+
+/// A lowered value.
+#[derive(Clone, Debug)]
+pub enum Value {
+    /// A scalar expression.
+    Scalar(Expr),
+    /// A vector in the frame basis.
+    Vector(Vector),
+}
+
+/// The names behind the symbolic engine's numeric ids.
+#[derive(Clone, Debug, Default)]
+pub struct Names {
+    /// Model name.
+    pub model: String,
+    /// Optional title.
+    pub title: Option<String>,
+    /// Constants, by id.
+    pub constants: Vec<String>,
+    /// The six signals `w1 w2 w3 v1 v2 v3` (as named in the description).
+    pub signals: Vec<String>,
+    /// Basis vector names.
+    pub basis: Vec<String>,
+    /// The spatial variable's name.
+    pub var: String,
+    /// Fields, by id.
+    pub fields: Vec<FieldMeta>,
+    /// Name of the displacement vector.
+    pub displacement: String,
+}
+
+/// A field that carries coordinates.
+#[derive(Clone, Debug)]
+pub struct FieldMeta {
+    /// Field name.
+    pub name: String,
+    /// Mode family.
+    pub family: String,
+    /// Mode-count parameter name (or the literal count).
+    pub count: String,
+    /// Direction in the basis, if the displacement's linear part uses the
+    /// field in exactly one component.
+    pub direction: Option<u8>,
+}
+
+/// Where an integrand lives.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Site {
+    /// Over the body's domain.
+    Body,
+    /// At a point mass located at the given expression of constants.
+    Point(Expr),
+}
+
+/// One part of a field's Kane equation: `int integrand` over the body, or the
+/// integrand evaluated at a point.
+#[derive(Clone, Debug)]
+pub struct Contribution {
+    /// Where.
+    pub site: Site,
+    /// What it is, for the audit: "inertia", "point inertia", "elastic".
+    pub source: &'static str,
+    /// The integrand (already multiplied by density or point mass).
+    pub integrand: Expr,
+}
+
+/// A hand-stated item compared with the derivation.
+#[derive(Clone, Debug)]
+pub struct HandComparison {
+    /// What was stated (`partial velocity of u2`, `acceleration`).
+    pub what: String,
+    /// `check` or `use`.
+    pub mode: HandMode,
+    /// Derived minus stated, per component (zero when they agree).
+    pub difference: Vector,
+    /// The stated value.
+    pub stated: Vector,
+    /// The derived value.
+    pub derived: Vector,
+}
+
+/// Everything the derivation produced, before collection into terms.
+#[derive(Clone, Debug)]
+pub struct Kinematics {
+    /// Names of ids.
+    pub names: Names,
+    /// Upper end of the domain (an expression of constants).
+    pub upper: Expr,
+    /// Mass per unit length.
+    pub density: Expr,
+    /// Elastic displacement, to second order.
+    pub displacement: Vector,
+    /// Velocity of the generic point, to second order.
+    pub velocity: Vector,
+    /// Partial velocities per field (first order: what the equations use).
+    pub partial_velocities: Vec<Vector>,
+    /// Acceleration of the generic point (first order).
+    pub acceleration: Vector,
+    /// Strain energy density (second order).
+    pub strain_energy: Expr,
+    /// Per field, the parts of its Kane equation.
+    pub equations: Vec<Vec<Contribution>>,
+    /// Hand-stated items and how they compare.
+    pub hand: Vec<HandComparison>,
+}
+
+struct Lowerer<'a> {
+    env: HashMap<String, Value>,
+    fields: HashMap<String, u16>,
+    model: &'a ast::Model,
+}
+
+impl Lowerer<'_> {
+    fn lower(&self, e: &AstExpr) -> Result<Value, DeriveError> {
+        match e {
+            AstExpr::Number { num, den, span } => {
+                if *den == 0 {
+                    return err(*span, "division by zero in a number literal");
+                }
+                Ok(Value::Scalar(Expr::num(Q::new(i128::from(*num), i128::from(*den)))))
+            }
+            AstExpr::Ident(n) => {
+                if let Some(&f) = self.fields.get(&n.text) {
+                    return Ok(Value::Scalar(field_sum(f)));
+                }
+                match self.env.get(&n.text) {
+                    Some(v) => Ok(v.clone()),
+                    None => err(n.span, format!("unknown symbol `{}`", n.text)),
+                }
+            }
+            AstExpr::Neg { expr, .. } => Ok(match self.lower(expr)? {
+                Value::Scalar(s) => Value::Scalar(s.neg()),
+                Value::Vector(v) => Value::Vector(v.neg()),
+            }),
+            AstExpr::Binary { op, lhs, rhs, span } => {
+                let span = *span;
+                if *op == BinOp::Pow {
+                    let base = self.scalar(lhs)?;
+                    let n = match &**rhs {
+                        AstExpr::Number { num, den: 1, .. } if *num >= 0 && *num <= 16 => *num as u32,
+                        other => {
+                            return err(
+                                other.span(),
+                                "expected a small non-negative integer exponent (0..=16)",
+                            );
+                        }
+                    };
+                    return Ok(Value::Scalar(base.pow(n)));
+                }
+                let a = self.lower(lhs)?;
+                let b = self.lower(rhs)?;
+                match (op, a, b) {
+                    (BinOp::Add, Value::Scalar(a), Value::Scalar(b)) => Ok(Value::Scalar(a.add(&b))),
+                    (BinOp::Sub, Value::Scalar(a), Value::Scalar(b)) => Ok(Value::Scalar(a.sub(&b))),
+                    (BinOp::Add, Value::Vector(a), Value::Vector(b)) => Ok(Value::Vector(a.add(&b))),
+                    (BinOp::Sub, Value::Vector(a), Value::Vector(b)) => Ok(Value::Vector(a.sub(&b))),
+                    (BinOp::Mul, Value::Scalar(a), Value::Scalar(b)) => Ok(Value::Scalar(a.mul(&b))),
+                    (BinOp::Mul, Value::Scalar(a), Value::Vector(b))
+                    | (BinOp::Mul, Value::Vector(b), Value::Scalar(a)) => Ok(Value::Vector(b.scale(&a))),
+                    (BinOp::Div, num, Value::Scalar(b)) => {
+                        let Some(q) = b.as_number() else {
+                            return err(rhs.span(), "expected a number to divide by (division by symbols is not supported)");
+                        };
+                        if q.is_zero() {
+                            return err(rhs.span(), "division by zero");
+                        }
+                        Ok(match num {
+                            Value::Scalar(a) => Value::Scalar(a.scale(q.recip())),
+                            Value::Vector(a) => Value::Vector(a.scale(&Expr::num(q.recip()))),
+                        })
+                    }
+                    _ => err(span, "operands have mismatched types (scalar and vector)"),
+                }
+            }
+            AstExpr::Call { func, args, span } => self.call(func, args, *span),
+        }
+    }
+
+    fn scalar(&self, e: &AstExpr) -> Result<Expr, DeriveError> {
+        match self.lower(e)? {
+            Value::Scalar(s) => Ok(s),
+            Value::Vector(_) => err(e.span(), "expected a scalar, found a vector"),
+        }
+    }
+
+    fn vector(&self, e: &AstExpr) -> Result<Vector, DeriveError> {
+        match self.lower(e)? {
+            Value::Vector(v) => Ok(v),
+            Value::Scalar(_) => err(e.span(), "expected a vector, found a scalar"),
+        }
+    }
+
+    fn call(&self, func: &ast::Name, args: &[AstExpr], span: Span) -> Result<Value, DeriveError> {
+        let arity = |n: &[usize]| -> Result<(), DeriveError> {
+            if n.contains(&args.len()) {
+                Ok(())
+            } else {
+                err(span, format!("`{}` takes {:?} arguments, found {}", func.text, n, args.len()))
+            }
+        };
+        match func.text.as_str() {
+            "int" => {
+                arity(&[3])?;
+                match &args[0] {
+                    AstExpr::Number { num: 0, .. } => {}
+                    other => return err(other.span(), "expected the lower limit `0`"),
+                }
+                match &args[1] {
+                    AstExpr::Ident(n) if n.text == self.model.body.var.text => {}
+                    other => {
+                        return err(
+                            other.span(),
+                            format!("expected the upper limit `{}` (the spatial variable)", self.model.body.var.text),
+                        );
+                    }
+                }
+                let f = self.scalar(&args[2])?;
+                Ok(Value::Scalar(f.shift_vars(0, 1).integrate_from_zero(1)))
+            }
+            "d" => {
+                arity(&[2, 3])?;
+                match &args[1] {
+                    AstExpr::Ident(n) if n.text == self.model.body.var.text => {}
+                    other => return err(other.span(), "expected the spatial variable"),
+                }
+                let n = match args.get(2) {
+                    None => 1,
+                    Some(AstExpr::Number { num, den: 1, .. }) if (1..=8).contains(num) => *num as u32,
+                    Some(other) => return err(other.span(), "expected a derivative order 1..=8"),
+                };
+                Ok(match self.lower(&args[0])? {
+                    Value::Scalar(mut s) => {
+                        for _ in 0..n {
+                            s = s.d_var(0);
+                        }
+                        Value::Scalar(s)
+                    }
+                    Value::Vector(mut v) => {
+                        for _ in 0..n {
+                            v = v.d_var(0);
+                        }
+                        Value::Vector(v)
+                    }
+                })
+            }
+            "dt_A" => {
+                arity(&[1])?;
+                Ok(match self.lower(&args[0])? {
+                    Value::Scalar(s) => Value::Scalar(s.d_time()),
+                    Value::Vector(v) => Value::Vector(v.d_time_a()),
+                })
+            }
+            "dt_N" => {
+                arity(&[1])?;
+                let v = self.vector(&args[0])?;
+                Ok(Value::Vector(v.d_time_n(&self.omega())))
+            }
+            "cross" => {
+                arity(&[2])?;
+                Ok(Value::Vector(self.vector(&args[0])?.cross(&self.vector(&args[1])?)))
+            }
+            "dot" => {
+                arity(&[2])?;
+                Ok(Value::Scalar(self.vector(&args[0])?.dot(&self.vector(&args[1])?)))
+            }
+            "phi" => {
+                arity(&[2])?;
+                let f = match &args[0] {
+                    AstExpr::Ident(n) => match self.fields.get(&n.text) {
+                        Some(&f) => f,
+                        None => return err(n.span, format!("`{}` is not an expanded field", n.text)),
+                    },
+                    other => return err(other.span(), "expected a field name"),
+                };
+                match &args[1] {
+                    AstExpr::Ident(n) if n.text == "i" => {}
+                    other => return err(other.span(), "expected the equation index `i`"),
+                }
+                Ok(Value::Scalar(Expr::atom(Atom::Mode {
+                    field: f,
+                    idx: Idx::I,
+                    deriv: 0,
+                    var: 0,
+                })))
+            }
+            other => err(func.span, format!("unknown or unsupported function `{other}`")),
+        }
+    }
+
+    fn omega(&self) -> Vector {
+        match self.env.get(&self.model.frame.angular_velocity.text) {
+            Some(Value::Vector(v)) => v.clone(),
+            _ => Vector::zero(),
+        }
+    }
+}
+
+/// `sum_n phi_{f,n}(x) q_{f,n}`.
+fn field_sum(f: u16) -> Expr {
+    // One monomial: the mode and the coordinate share the summation index.
+    Expr::from_monomials(vec![crate::sym::Monomial {
+        coeff: Q::ONE,
+        atoms: vec![
+            (
+                Atom::Mode {
+                    field: f,
+                    idx: Idx::Sum(0),
+                    deriv: 0,
+                    var: 0,
+                },
+                1,
+            ),
+            (
+                Atom::Coord {
+                    field: f,
+                    idx: Idx::Sum(0),
+                    order: 0,
+                },
+                1,
+            ),
+        ],
+    }])
+}
+
+/// Lower and derive a checked model.
+///
+/// # Errors
+/// Returns every lowering problem found (the checker normally reports them
+/// first, with better messages).
+pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
+    let mut errors = Vec::new();
+    let mut names = Names {
+        model: model.name.text.clone(),
+        title: model.title.clone(),
+        var: model.body.var.text.clone(),
+        ..Names::default()
+    };
+    let mut env: HashMap<String, Value> = HashMap::new();
+    for (k, c) in model.constants.iter().enumerate() {
+        names.constants.push(c.text.clone());
+        env.insert(c.text.clone(), Value::Scalar(Expr::atom(Atom::Const(k as u16))));
+    }
+    let f = &model.frame;
+    let mut w = Vector::zero();
+    let mut v = Vector::zero();
+    for k in 0..3 {
+        names.signals.push(f.w_components[k].text.clone());
+        w.0[k] = Expr::atom(Atom::Signal { k: k as u8, d: 0 });
+        env.insert(f.w_components[k].text.clone(), Value::Scalar(w.0[k].clone()));
+    }
+    for k in 0..3 {
+        names.signals.push(f.v_components[k].text.clone());
+        v.0[k] = Expr::atom(Atom::Signal { k: 3 + k as u8, d: 0 });
+        env.insert(f.v_components[k].text.clone(), Value::Scalar(v.0[k].clone()));
+    }
+    for k in 0..3 {
+        names.basis.push(f.basis[k].text.clone());
+        env.insert(f.basis[k].text.clone(), Value::Vector(Vector::basis(k)));
+    }
+    env.insert(f.angular_velocity.text.clone(), Value::Vector(w.clone()));
+    env.insert(f.base_velocity.text.clone(), Value::Vector(v.clone()));
+    env.insert(model.body.var.text.clone(), Value::Scalar(Expr::atom(Atom::Var(0))));
+
+    let mut fields = HashMap::new();
+    for (k, fd) in model.body.fields.iter().enumerate() {
+        fields.insert(fd.name.text.clone(), k as u16);
+        names.fields.push(FieldMeta {
+            name: fd.name.text.clone(),
+            family: fd.family.text.clone(),
+            count: crate::ast_count_text(fd),
+            direction: None,
+        });
+    }
+    let mut lw = Lowerer { env, fields, model };
+
+    macro_rules! try_or_push {
+        ($e:expr, $default:expr) => {
+            match $e {
+                Ok(v) => v,
+                Err(e) => {
+                    errors.push(e);
+                    $default
+                }
+            }
+        };
+    }
+
+    for l in &model.body.lets {
+        let value = try_or_push!(lw.lower(&l.value), Value::Scalar(Expr::zero()));
+        lw.env.insert(l.name.text.clone(), value);
+    }
+    let upper = try_or_push!(lw.scalar(&model.body.upper), Expr::zero());
+    let density = match &model.body.density {
+        Some(d) => try_or_push!(lw.scalar(d), Expr::one()),
+        None => Expr::one(),
+    };
+    let (u, u_name) = match &model.body.displacement {
+        Some(d) => {
+            let u = try_or_push!(lw.vector(&d.value), Vector::zero());
+            lw.env.insert(d.name.text.clone(), Value::Vector(u.clone()));
+            (u, d.name.text.clone())
+        }
+        None => (Vector::zero(), "u".to_string()),
+    };
+    names.displacement = u_name;
+    let r = match &model.body.position {
+        Some(p) => {
+            let r = try_or_push!(lw.vector(&p.value), Vector::zero());
+            lw.env.insert(p.name.text.clone(), Value::Vector(r.clone()));
+            r
+        }
+        None => Vector::zero(),
+    };
+    // Directions: the component of u whose linear part carries the field.
+    for (k, meta) in names.fields.iter_mut().enumerate() {
+        let comps: Vec<u8> = (0..3u8)
+            .filter(|&c| {
+                u.0[c as usize].order_part(1).terms().iter().any(|m| {
+                    m.atoms
+                        .iter()
+                        .any(|(a, _)| matches!(a, Atom::Coord { field, .. } if *field == k as u16))
+                })
+            })
+            .collect();
+        if comps.len() == 1 {
+            meta.direction = Some(comps[0]);
+        }
+    }
+
+    let velocity = match &model.body.velocity {
+        Some(Velocity::Given(e)) => try_or_push!(lw.vector(e), Vector::zero()),
+        Some(Velocity::Auto(_)) | None => v.add(&w.cross(&r.add(&u))).add(&u.d_time_a()),
+    };
+    let strain_energy = match &model.body.strain_energy {
+        Some(e) => try_or_push!(lw.scalar(e), Expr::zero()),
+        None => Expr::zero(),
+    };
+    let mut point_masses = Vec::new();
+    for pm in &model.body.point_masses {
+        let m = try_or_push!(lw.scalar(&pm.mass), Expr::zero());
+        let at = try_or_push!(lw.scalar(&pm.at), Expr::zero());
+        point_masses.push((m, at));
+    }
+
+    let nf = names.fields.len();
+    let mut partial_velocities: Vec<Vector> = (0..nf)
+        .map(|f| velocity.d_coord(f as u16, 1).truncate(1))
+        .collect();
+    let mut acceleration = velocity.d_time_n(&w).truncate(1);
+
+    let mut hand = Vec::new();
+    for h in &model.body.hand_stated {
+        let stated = try_or_push!(lw.vector(&h.value), Vector::zero());
+        let stated = stated.truncate(1);
+        let (what, slot): (String, &mut Vector) = match &h.target {
+            HandTarget::PartialVelocity(n) => match lw.fields.get(&n.text) {
+                Some(&f) => (format!("partial velocity of `{}`", n.text), &mut partial_velocities[f as usize]),
+                None => {
+                    errors.push(DeriveError {
+                        message: format!("`{}` is not an expanded field", n.text),
+                        span: n.span,
+                    });
+                    continue;
+                }
+            },
+            HandTarget::Acceleration(_) => ("acceleration".to_string(), &mut acceleration),
+        };
+        let derived = slot.clone();
+        let difference = derived.sub(&stated);
+        if h.mode == HandMode::Use {
+            *slot = stated.clone();
+        }
+        hand.push(HandComparison {
+            what,
+            mode: h.mode,
+            difference,
+            stated,
+            derived,
+        });
+    }
+
+    let mut equations = Vec::with_capacity(nf);
+    for f in 0..nf {
+        let vr = &partial_velocities[f];
+        let inertia = vr.dot(&acceleration).truncate(1);
+        let mut parts = vec![Contribution {
+            site: Site::Body,
+            source: "inertia",
+            integrand: density.mul(&inertia).truncate(1),
+        }];
+        for (m, at) in &point_masses {
+            parts.push(Contribution {
+                site: Site::Point(at.clone()),
+                source: "point inertia",
+                integrand: m.mul(&inertia).truncate(1),
+            });
+        }
+        parts.push(Contribution {
+            site: Site::Body,
+            source: "elastic",
+            integrand: strain_energy.d_coord(f as u16, 0).truncate(1),
+        });
+        equations.push(parts);
+    }
+
+    if !errors.is_empty() {
+        return Err(errors);
+    }
+    Ok(Kinematics {
+        names,
+        upper,
+        density,
+        displacement: u,
+        velocity,
+        partial_velocities,
+        acceleration,
+        strain_energy,
+        equations,
+        hand,
+    })
+}

@@ -1,0 +1,489 @@
+//! The `linearize` phase: from Kane's integrands (already truncated to first
+//! order in the coordinates by `derive`) to the term table
+//! `M qdd + G(w) qd + (K + Kc(motion)) q = F(motion)`.
+//!
+//! Each monomial of an integrand splits into a motion factor (signals), at
+//! most one coordinate, and a spatial part (constants, powers of `x`, mode
+//! functions, nested integrals), which becomes a kernel. Double integrals
+//! `int_0^L p(x) [int_0^x g(s) ds] dx` whose outer factor `p` is a
+//! polynomial are reduced by swapping the order of integration to
+//! `int_0^L g(x) [P(L) - P(x)] dx` (`P' = p`); anything else keeps its
+//! nested form for numerical evaluation.
+
+use crate::derive::{Kinematics, Names, Site};
+use crate::sym::{Atom, Expr, Idx, Monomial, Q};
+use kanegen_runtime::ir::{
+    CoordRef, DerivedSystem, Domain, EquationFamily, FieldInfo, Index, Integrand, Kernel, ModeFactor,
+    MotionMonomial, MotionPoly, Output, OutputTerm, SignalRef, Term, TermKind, WeightMonomial, WeightPoly,
+};
+use std::collections::BTreeMap;
+
+/// Swap the order of integration where the outer factor is a polynomial.
+fn reduce_double_integrals(e: &Expr, upper: &Expr) -> Expr {
+    let mut out = Expr::zero();
+    for m in e.terms() {
+        let ints: Vec<usize> = (0..m.atoms.len())
+            .filter(|&k| matches!(&m.atoms[k].0, Atom::Int(i) if i.var == 1))
+            .collect();
+        let has_mode0 = m.atoms.iter().any(|(a, _)| matches!(a, Atom::Mode { var: 0, .. }));
+        if ints.len() != 1 || m.atoms[ints[0]].1 != 1 || has_mode0 {
+            out = out.add(&Expr::from_monomials(vec![m.clone()]));
+            continue;
+        }
+        let Atom::Int(int) = &m.atoms[ints[0]].0 else {
+            continue;
+        };
+        let p = m
+            .atoms
+            .iter()
+            .find_map(|(a, p)| matches!(a, Atom::Var(0)).then_some(*p))
+            .unwrap_or(0);
+        let rest: Vec<(Atom, u32)> = m
+            .atoms
+            .iter()
+            .enumerate()
+            .filter(|(k, (a, _))| *k != ints[0] && !matches!(a, Atom::Var(0)))
+            .map(|(_, a)| a.clone())
+            .collect();
+        let rest = Monomial {
+            coeff: m.coeff * Q::new(1, i128::from(p) + 1),
+            atoms: rest,
+        };
+        let x = Expr::atom(Atom::Var(0));
+        let swap = upper.pow(p + 1).sub(&x.pow(p + 1));
+        let body = int.body.shift_vars(1, -1);
+        out = out.add(&same_scope_product(&rest, &swap, &body));
+    }
+    out
+}
+
+/// `a * b * c` where `a` and `c` share summation indices (split from one
+/// monomial) and `b` has none.
+fn same_scope_product(ma: &Monomial, b: &Expr, mc: &Monomial) -> Expr {
+    let mut ms = Vec::new();
+    {
+        for mb in b.terms() {
+            {
+                let mut atoms = ma.atoms.clone();
+                atoms.extend(mb.atoms.iter().cloned());
+                atoms.extend(mc.atoms.iter().cloned());
+                ms.push(Monomial {
+                    coeff: ma.coeff * mb.coeff * mc.coeff,
+                    atoms: merged(atoms),
+                });
+            }
+        }
+    }
+    Expr::from_monomials(ms)
+}
+
+fn merged(mut atoms: Vec<(Atom, u32)>) -> Vec<(Atom, u32)> {
+    atoms.sort();
+    let mut out: Vec<(Atom, u32)> = Vec::new();
+    for (a, p) in atoms {
+        match out.last_mut() {
+            Some((b, q)) if *b == a => *q += p,
+            _ => out.push((a, p)),
+        }
+    }
+    out
+}
+
+/// Convert an expression of constants (and `x`) to a weight polynomial.
+fn weight_of(e: &Expr, names: &Names) -> Option<WeightPoly> {
+    let mut terms = Vec::new();
+    for m in e.terms() {
+        let mut x_power = 0;
+        let mut constants = Vec::new();
+        for (a, p) in &m.atoms {
+            match a {
+                Atom::Var(0) => x_power += p,
+                Atom::Const(c) => constants.push((names.constants[*c as usize].clone(), *p)),
+                _ => return None,
+            }
+        }
+        terms.push(WeightMonomial {
+            coeff: m.coeff.to_ir(),
+            x_power,
+            constants,
+        });
+    }
+    Some(canonical_weight(terms))
+}
+
+fn canonical_weight(mut terms: Vec<WeightMonomial>) -> WeightPoly {
+    terms.sort_by(|a, b| (a.x_power, &a.constants).cmp(&(b.x_power, &b.constants)));
+    let mut out: Vec<WeightMonomial> = Vec::new();
+    for t in terms {
+        match out.last_mut() {
+            Some(last) if last.x_power == t.x_power && last.constants == t.constants => {
+                let s = Q::new(i128::from(last.coeff.num), i128::from(last.coeff.den))
+                    + Q::new(i128::from(t.coeff.num), i128::from(t.coeff.den));
+                last.coeff = s.to_ir();
+            }
+            _ => out.push(t),
+        }
+    }
+    out.retain(|t| !t.coeff.is_zero());
+    WeightPoly { terms: out }
+}
+
+fn q_of(r: kanegen_runtime::ir::Rational) -> Q {
+    Q::new(i128::from(r.num), i128::from(r.den))
+}
+
+/// Spatial part of a monomial at depth `var`: (weight monomial without
+/// coefficient, modes, nested integrands). Index map sends summation indices
+/// to `J` (the coordinate's) or `I`.
+fn spatial_integrand(
+    atoms: &[(Atom, u32)],
+    var: u8,
+    names: &Names,
+    index_of: &impl Fn(Idx) -> Option<Index>,
+) -> Option<(u32, Vec<(String, u32)>, Vec<ModeFactor>, Vec<Integrand>)> {
+    let mut x_power = 0;
+    let mut constants = Vec::new();
+    let mut modes = Vec::new();
+    let mut nested = Vec::new();
+    for (a, p) in atoms {
+        match a {
+            Atom::Var(v) if *v == var => x_power += p,
+            Atom::Const(c) => constants.push((names.constants[*c as usize].clone(), *p)),
+            Atom::Mode {
+                field,
+                idx,
+                deriv,
+                var: v,
+            } if *v == var => {
+                let index = index_of(*idx)?;
+                for _ in 0..*p {
+                    modes.push(ModeFactor {
+                        field: names.fields[*field as usize].name.clone(),
+                        index,
+                        derivative: *deriv,
+                    });
+                }
+            }
+            Atom::Int(int) if int.var == var + 1 => {
+                let (xp, cs, ms, ns) = spatial_integrand(&int.body.atoms, var + 1, names, index_of)?;
+                let inner = Integrand {
+                    weight: canonical_weight(vec![WeightMonomial {
+                        coeff: kanegen_runtime::ir::Rational::ONE,
+                        x_power: xp,
+                        constants: cs,
+                    }]),
+                    modes: ms,
+                    nested: ns,
+                };
+                for _ in 0..*p {
+                    nested.push(inner.clone());
+                }
+            }
+            _ => return None,
+        }
+    }
+    modes.sort();
+    nested.sort();
+    Some((x_power, constants, modes, nested))
+}
+
+/// A monomial split into its parts.
+struct Split {
+    coord: Option<CoordRef>,
+    motion: Vec<(SignalRef, u32)>,
+    x_power: u32,
+    constants: Vec<(String, u32)>,
+    modes: Vec<ModeFactor>,
+    nested: Vec<Integrand>,
+}
+
+fn split(m: &Monomial, names: &Names) -> Result<Split, String> {
+    let mut coord = None;
+    let mut coord_idx = None;
+    let mut motion = Vec::new();
+    let mut spatial = Vec::new();
+    for (a, p) in &m.atoms {
+        match a {
+            Atom::Signal { k, d } => motion.push((
+                SignalRef {
+                    signal: *k,
+                    derivative: *d,
+                },
+                *p,
+            )),
+            Atom::Coord { field, idx, order } => {
+                if coord.is_some() || *p > 1 {
+                    return Err("a term of the linearized equations has two coordinates".into());
+                }
+                coord = Some(CoordRef {
+                    field: names.fields[*field as usize].name.clone(),
+                    order: *order,
+                });
+                coord_idx = Some(*idx);
+            }
+            _ => spatial.push((a.clone(), *p)),
+        }
+    }
+    let index_of = |i: Idx| -> Option<Index> {
+        match i {
+            Idx::I => Some(Index::I),
+            s if Some(s) == coord_idx => Some(Index::J),
+            _ => None,
+        }
+    };
+    let (x_power, constants, modes, nested) = spatial_integrand(&spatial, 0, names, &index_of)
+        .ok_or_else(|| format!("a term has a spatial factor the kernel table cannot represent: {m:?}"))?;
+    Ok(Split {
+        coord,
+        motion,
+        x_power,
+        constants,
+        modes,
+        nested,
+    })
+}
+
+type GroupKey = (Option<CoordRef>, Vec<(SignalRef, u32)>, Domain, Vec<ModeFactor>, Vec<Integrand>);
+
+/// Collect one field's Kane integrands into terms.
+fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<Term>, String> {
+    // Step 1: group monomials by everything but the weight; sum the weights.
+    let mut groups: BTreeMap<GroupKey, Vec<WeightMonomial>> = BTreeMap::new();
+    for c in &k.equations[f] {
+        let (domain, integrand) = match &c.site {
+            Site::Body => (Domain::Integral, reduce_double_integrals(&c.integrand, &k.upper)),
+            Site::Point(at) => (
+                Domain::Point {
+                    at: weight_of(at, &k.names).ok_or("a point mass position must be an expression of constants")?,
+                },
+                c.integrand.clone(),
+            ),
+        };
+        for m in integrand.terms() {
+            let s = split(m, &k.names)?;
+            groups
+                .entry((s.coord, s.motion, domain.clone(), s.modes, s.nested))
+                .or_default()
+                .push(WeightMonomial {
+                    coeff: m.coeff.to_ir(),
+                    x_power: s.x_power,
+                    constants: s.constants,
+                });
+        }
+    }
+    let _ = upper_w;
+    // Step 2: normalize each weight (content 1, leading term positive) and
+    // regroup by kernel, summing motion monomials.
+    type KernelKey = (Option<CoordRef>, Kernel);
+    let mut kernels: BTreeMap<KernelKey, BTreeMap<Vec<(SignalRef, u32)>, Q>> = BTreeMap::new();
+    for ((coord, motion, domain, modes, nested), ws) in groups {
+        let w = canonical_weight(ws);
+        if w.terms.is_empty() {
+            continue;
+        }
+        let content = w
+            .terms
+            .iter()
+            .fold(Q::ZERO, |g, t| g.gcd(q_of(t.coeff)));
+        let content = if w.terms[0].coeff.num < 0 { -content } else { content };
+        let normalized = WeightPoly {
+            terms: w
+                .terms
+                .iter()
+                .map(|t| WeightMonomial {
+                    coeff: (q_of(t.coeff) * content.recip()).to_ir(),
+                    x_power: t.x_power,
+                    constants: t.constants.clone(),
+                })
+                .collect(),
+        };
+        let kernel = Kernel {
+            domain,
+            integrand: Integrand {
+                weight: normalized,
+                modes,
+                nested,
+            },
+        };
+        let e = kernels.entry((coord, kernel)).or_default().entry(motion).or_insert(Q::ZERO);
+        *e = *e + content;
+    }
+    // Step 3: terms, with kinds. Forcing is moved to the right-hand side.
+    let mut terms = Vec::new();
+    for ((coord, kernel), motions) in kernels {
+        let sign = if coord.is_none() { -Q::ONE } else { Q::ONE };
+        let mut mt: Vec<MotionMonomial> = motions
+            .into_iter()
+            .filter(|(_, c)| !c.is_zero())
+            .map(|(factors, c)| MotionMonomial {
+                coeff: (c * sign).to_ir(),
+                factors,
+            })
+            .collect();
+        if mt.is_empty() {
+            continue;
+        }
+        mt.sort_by(|a, b| a.factors.cmp(&b.factors));
+        let motion = MotionPoly { terms: mt };
+        let kind = match &coord {
+            None => TermKind::Forcing,
+            Some(c) => match (c.order, motion.is_constant()) {
+                (2, _) => TermKind::Mass,
+                (1, false) => TermKind::Gyroscopic,
+                (1, true) => TermKind::Damping,
+                (0, true) => TermKind::Stiffness,
+                (0, false) => TermKind::StiffnessCorrection,
+                _ => return Err("a coordinate differentiated more than twice".into()),
+            },
+        };
+        terms.push(Term {
+            kind,
+            coordinate: coord,
+            motion,
+            kernel,
+        });
+    }
+    terms.sort_by(|a, b| (a.kind, &a.coordinate, &a.kernel).cmp(&(b.kind, &b.coordinate, &b.kernel)));
+    Ok(terms)
+}
+
+/// Outputs: the displacement components at the end of the domain.
+fn outputs(k: &Kinematics) -> Result<Vec<Output>, String> {
+    let at = weight_of(&k.upper, &k.names).ok_or("the domain's upper end must be an expression of constants")?;
+    let mut out = Vec::new();
+    for (c, comp) in k.displacement.0.iter().enumerate() {
+        let mut groups: BTreeMap<(Vec<CoordRef>, Vec<ModeFactor>, Vec<Integrand>), Vec<WeightMonomial>> =
+            BTreeMap::new();
+        for m in comp.terms() {
+            let mut coords: Vec<(CoordRef, Idx)> = Vec::new();
+            let mut spatial = Vec::new();
+            for (a, p) in &m.atoms {
+                match a {
+                    Atom::Coord { field, idx, order } => {
+                        for _ in 0..*p {
+                            coords.push((
+                                CoordRef {
+                                    field: k.names.fields[*field as usize].name.clone(),
+                                    order: *order,
+                                },
+                                *idx,
+                            ));
+                        }
+                    }
+                    Atom::Signal { .. } => return Err("the displacement depends on the prescribed motion".into()),
+                    _ => spatial.push((a.clone(), *p)),
+                }
+            }
+            coords.sort_by(|a, b| a.0.cmp(&b.0));
+            let idx_i = coords.first().map(|c| c.1);
+            let idx_j = coords.get(1).map(|c| c.1);
+            let index_of = |i: Idx| -> Option<Index> {
+                if Some(i) == idx_i {
+                    Some(Index::I)
+                } else if Some(i) == idx_j {
+                    Some(Index::J)
+                } else {
+                    None
+                }
+            };
+            let (x_power, constants, modes, nested) = spatial_integrand(&spatial, 0, &k.names, &index_of)
+                .ok_or("an output has a spatial factor the kernel table cannot represent")?;
+            groups
+                .entry((coords.into_iter().map(|c| c.0).collect(), modes, nested))
+                .or_default()
+                .push(WeightMonomial {
+                    coeff: m.coeff.to_ir(),
+                    x_power,
+                    constants,
+                });
+        }
+        let terms = groups
+            .into_iter()
+            .map(|((coordinates, modes, nested), ws)| OutputTerm {
+                coordinates,
+                kernel: Kernel {
+                    domain: Domain::Point { at: at.clone() },
+                    integrand: Integrand {
+                        weight: canonical_weight(ws),
+                        modes,
+                        nested,
+                    },
+                },
+            })
+            .filter(|t| !t.kernel.integrand.weight.terms.is_empty())
+            .collect();
+        out.push(Output {
+            name: format!("tip_{}", component_name(k, c)),
+            terms,
+        });
+    }
+    Ok(out)
+}
+
+fn component_name(k: &Kinematics, c: usize) -> String {
+    format!("{}{}", k.names.displacement, c + 1)
+}
+
+/// Highest `x`-derivative of each field's modes used by any kernel.
+fn max_derivatives(eqs: &[EquationFamily], outs: &[Output], field: &str) -> u8 {
+    fn walk(i: &Integrand, field: &str, m: &mut u8) {
+        for f in &i.modes {
+            if f.field == field {
+                *m = (*m).max(f.derivative);
+            }
+        }
+        for n in &i.nested {
+            walk(n, field, m);
+        }
+    }
+    let mut m = 0;
+    for e in eqs {
+        for t in &e.terms {
+            walk(&t.kernel.integrand, field, &mut m);
+        }
+    }
+    for o in outs {
+        for t in &o.terms {
+            walk(&t.kernel.integrand, field, &mut m);
+        }
+    }
+    m
+}
+
+/// Collect the derivation into the term table.
+///
+/// # Errors
+/// A message when a term cannot be represented (a description whose
+/// equations are not linearizable into the table's form).
+pub fn linearize(k: &Kinematics) -> Result<DerivedSystem, String> {
+    let upper = weight_of(&k.upper, &k.names).ok_or("the domain's upper end must be an expression of constants")?;
+    let mut equations = Vec::new();
+    for (f, meta) in k.names.fields.iter().enumerate() {
+        equations.push(EquationFamily {
+            field: meta.name.clone(),
+            terms: collect_terms(k, f, &upper)?,
+        });
+    }
+    let outputs = outputs(k)?;
+    let fields = k
+        .names
+        .fields
+        .iter()
+        .map(|m| FieldInfo {
+            name: m.name.clone(),
+            family: m.family.clone(),
+            count: m.count.clone(),
+            direction: m.direction,
+            max_derivative: max_derivatives(&equations, &outputs, &m.name),
+        })
+        .collect();
+    Ok(DerivedSystem {
+        model: k.names.model.clone(),
+        constants: k.names.constants.clone(),
+        signals: k.names.signals.clone(),
+        fields,
+        domain_upper: upper,
+        equations,
+        outputs,
+    })
+}
