@@ -4,7 +4,10 @@ fn main() {
     let model = args.next().unwrap_or_else(|| "hdv".into());
     let format = args.next().unwrap_or_else(|| "text".into());
     match kanegen::derive_model(&model) {
-        Ok(d) => print!("{}", kanegen::audit::render(&d, format.parse().unwrap_or(kanegen::audit::Format::Text))),
+        Ok(d) => print!(
+            "{}",
+            kanegen::audit::render(&d, format.parse().unwrap_or(kanegen::audit::Format::Text))
+        ),
         Err(e) => {
             eprintln!("error: {e}");
             std::process::exit(1);

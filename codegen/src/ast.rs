@@ -199,8 +199,29 @@ pub struct FieldDecl {
     pub name: Name,
     /// Mode family name.
     pub family: Name,
-    /// Mode-count parameter name.
-    pub count: Name,
+    /// Number of modes: a parameter name (`bending(mu2)`) or a literal
+    /// (`bending(3)`).
+    pub count: ModeCount,
+}
+
+/// The mode count of a [`FieldDecl`].
+#[derive(Clone, Debug)]
+pub enum ModeCount {
+    /// A mode-count parameter chosen when kernels are generated (`mu2`).
+    Param(Name),
+    /// A fixed number of modes written in the description (`3`), with its span.
+    Fixed(u32, Span),
+}
+
+impl ModeCount {
+    /// The span to point at for this count.
+    #[must_use]
+    pub fn span(&self) -> Span {
+        match self {
+            ModeCount::Param(n) => n.span,
+            ModeCount::Fixed(_, span) => *span,
+        }
+    }
 }
 
 /// `let NAME = EXPR;` (also used for `displacement` and `position`).

@@ -154,7 +154,10 @@ impl Lowerer<'_> {
                 if *den == 0 {
                     return err(*span, "division by zero in a number literal");
                 }
-                Ok(Value::Scalar(Expr::num(Q::new(i128::from(*num), i128::from(*den)))))
+                Ok(Value::Scalar(Expr::num(Q::new(
+                    i128::from(*num),
+                    i128::from(*den),
+                ))))
             }
             AstExpr::Ident(n) => {
                 if let Some(&f) = self.fields.get(&n.text) {
@@ -174,7 +177,9 @@ impl Lowerer<'_> {
                 if *op == BinOp::Pow {
                     let base = self.scalar(lhs)?;
                     let n = match &**rhs {
-                        AstExpr::Number { num, den: 1, .. } if *num >= 0 && *num <= 16 => *num as u32,
+                        AstExpr::Number { num, den: 1, .. } if *num >= 0 && *num <= 16 => {
+                            *num as u32
+                        }
                         other => {
                             return err(
                                 other.span(),
@@ -187,16 +192,31 @@ impl Lowerer<'_> {
                 let a = self.lower(lhs)?;
                 let b = self.lower(rhs)?;
                 match (op, a, b) {
-                    (BinOp::Add, Value::Scalar(a), Value::Scalar(b)) => Ok(Value::Scalar(a.add(&b))),
-                    (BinOp::Sub, Value::Scalar(a), Value::Scalar(b)) => Ok(Value::Scalar(a.sub(&b))),
-                    (BinOp::Add, Value::Vector(a), Value::Vector(b)) => Ok(Value::Vector(a.add(&b))),
-                    (BinOp::Sub, Value::Vector(a), Value::Vector(b)) => Ok(Value::Vector(a.sub(&b))),
-                    (BinOp::Mul, Value::Scalar(a), Value::Scalar(b)) => Ok(Value::Scalar(a.mul(&b))),
+                    (BinOp::Add, Value::Scalar(a), Value::Scalar(b)) => {
+                        Ok(Value::Scalar(a.add(&b)))
+                    }
+                    (BinOp::Sub, Value::Scalar(a), Value::Scalar(b)) => {
+                        Ok(Value::Scalar(a.sub(&b)))
+                    }
+                    (BinOp::Add, Value::Vector(a), Value::Vector(b)) => {
+                        Ok(Value::Vector(a.add(&b)))
+                    }
+                    (BinOp::Sub, Value::Vector(a), Value::Vector(b)) => {
+                        Ok(Value::Vector(a.sub(&b)))
+                    }
+                    (BinOp::Mul, Value::Scalar(a), Value::Scalar(b)) => {
+                        Ok(Value::Scalar(a.mul(&b)))
+                    }
                     (BinOp::Mul, Value::Scalar(a), Value::Vector(b))
-                    | (BinOp::Mul, Value::Vector(b), Value::Scalar(a)) => Ok(Value::Vector(b.scale(&a))),
+                    | (BinOp::Mul, Value::Vector(b), Value::Scalar(a)) => {
+                        Ok(Value::Vector(b.scale(&a)))
+                    }
                     (BinOp::Div, num, Value::Scalar(b)) => {
                         let Some(q) = b.as_number() else {
-                            return err(rhs.span(), "expected a number to divide by (division by symbols is not supported)");
+                            return err(
+                                rhs.span(),
+                                "expected a number to divide by (division by symbols is not supported)",
+                            );
                         };
                         if q.is_zero() {
                             return err(rhs.span(), "division by zero");
@@ -232,7 +252,15 @@ impl Lowerer<'_> {
             if n.contains(&args.len()) {
                 Ok(())
             } else {
-                err(span, format!("`{}` takes {:?} arguments, found {}", func.text, n, args.len()))
+                err(
+                    span,
+                    format!(
+                        "`{}` takes {:?} arguments, found {}",
+                        func.text,
+                        n,
+                        args.len()
+                    ),
+                )
             }
         };
         match func.text.as_str() {
@@ -247,7 +275,10 @@ impl Lowerer<'_> {
                     other => {
                         return err(
                             other.span(),
-                            format!("expected the upper limit `{}` (the spatial variable)", self.model.body.var.text),
+                            format!(
+                                "expected the upper limit `{}` (the spatial variable)",
+                                self.model.body.var.text
+                            ),
                         );
                     }
                 }
@@ -262,7 +293,9 @@ impl Lowerer<'_> {
                 }
                 let n = match args.get(2) {
                     None => 1,
-                    Some(AstExpr::Number { num, den: 1, .. }) if (1..=8).contains(num) => *num as u32,
+                    Some(AstExpr::Number { num, den: 1, .. }) if (1..=8).contains(num) => {
+                        *num as u32
+                    }
                     Some(other) => return err(other.span(), "expected a derivative order 1..=8"),
                 };
                 Ok(match self.lower(&args[0])? {
@@ -294,18 +327,24 @@ impl Lowerer<'_> {
             }
             "cross" => {
                 arity(&[2])?;
-                Ok(Value::Vector(self.vector(&args[0])?.cross(&self.vector(&args[1])?)))
+                Ok(Value::Vector(
+                    self.vector(&args[0])?.cross(&self.vector(&args[1])?),
+                ))
             }
             "dot" => {
                 arity(&[2])?;
-                Ok(Value::Scalar(self.vector(&args[0])?.dot(&self.vector(&args[1])?)))
+                Ok(Value::Scalar(
+                    self.vector(&args[0])?.dot(&self.vector(&args[1])?),
+                ))
             }
             "phi" => {
                 arity(&[2])?;
                 let f = match &args[0] {
                     AstExpr::Ident(n) => match self.fields.get(&n.text) {
                         Some(&f) => f,
-                        None => return err(n.span, format!("`{}` is not an expanded field", n.text)),
+                        None => {
+                            return err(n.span, format!("`{}` is not an expanded field", n.text));
+                        }
                     },
                     other => return err(other.span(), "expected a field name"),
                 };
@@ -320,7 +359,10 @@ impl Lowerer<'_> {
                     var: 0,
                 })))
             }
-            other => err(func.span, format!("unknown or unsupported function `{other}`")),
+            other => err(
+                func.span,
+                format!("unknown or unsupported function `{other}`"),
+            ),
         }
     }
 
@@ -375,7 +417,10 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
     let mut env: HashMap<String, Value> = HashMap::new();
     for (k, c) in model.constants.iter().enumerate() {
         names.constants.push(c.text.clone());
-        env.insert(c.text.clone(), Value::Scalar(Expr::atom(Atom::Const(k as u16))));
+        env.insert(
+            c.text.clone(),
+            Value::Scalar(Expr::atom(Atom::Const(k as u16))),
+        );
     }
     let f = &model.frame;
     let mut w = Vector::zero();
@@ -383,12 +428,21 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
     for k in 0..3 {
         names.signals.push(f.w_components[k].text.clone());
         w.0[k] = Expr::atom(Atom::Signal { k: k as u8, d: 0 });
-        env.insert(f.w_components[k].text.clone(), Value::Scalar(w.0[k].clone()));
+        env.insert(
+            f.w_components[k].text.clone(),
+            Value::Scalar(w.0[k].clone()),
+        );
     }
     for k in 0..3 {
         names.signals.push(f.v_components[k].text.clone());
-        v.0[k] = Expr::atom(Atom::Signal { k: 3 + k as u8, d: 0 });
-        env.insert(f.v_components[k].text.clone(), Value::Scalar(v.0[k].clone()));
+        v.0[k] = Expr::atom(Atom::Signal {
+            k: 3 + k as u8,
+            d: 0,
+        });
+        env.insert(
+            f.v_components[k].text.clone(),
+            Value::Scalar(v.0[k].clone()),
+        );
     }
     for k in 0..3 {
         names.basis.push(f.basis[k].text.clone());
@@ -396,7 +450,10 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
     }
     env.insert(f.angular_velocity.text.clone(), Value::Vector(w.clone()));
     env.insert(f.base_velocity.text.clone(), Value::Vector(v.clone()));
-    env.insert(model.body.var.text.clone(), Value::Scalar(Expr::atom(Atom::Var(0))));
+    env.insert(
+        model.body.var.text.clone(),
+        Value::Scalar(Expr::atom(Atom::Var(0))),
+    );
 
     let mut fields = HashMap::new();
     for (k, fd) in model.body.fields.iter().enumerate() {
@@ -491,7 +548,10 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
         let stated = stated.truncate(1);
         let (what, slot): (String, &mut Vector) = match &h.target {
             HandTarget::PartialVelocity(n) => match lw.fields.get(&n.text) {
-                Some(&f) => (format!("partial velocity of `{}`", n.text), &mut partial_velocities[f as usize]),
+                Some(&f) => (
+                    format!("partial velocity of `{}`", n.text),
+                    &mut partial_velocities[f as usize],
+                ),
                 None => {
                     errors.push(DeriveError {
                         message: format!("`{}` is not an expanded field", n.text),

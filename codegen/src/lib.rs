@@ -69,7 +69,7 @@ pub(crate) fn ast_count_text(fd: &ast::FieldDecl) -> String {
 pub fn derive_source(source: &str, file: &str) -> Result<Derivation, Error> {
     let model = parse::parse_str(source, file).map_err(|d| Error::Description(Box::new(d)))?;
     check::check(&model, &kanegen_runtime::modes::family_max_derivative)
-        .map_err(|d| Error::Description(Box::new(d)))?;
+        .map_err(|d| Error::Description(Box::new(d.with_source(file, source))))?;
     let kin = derive::derive(&model).map_err(|errs| {
         let mut d = diagnostic::Diagnostics::new(file, source);
         for e in errs {
@@ -110,8 +110,11 @@ pub fn derive_model(name_or_path: &str) -> Result<Derivation, Error> {
     }
 }
 pub mod check;
+pub mod config;
 pub mod diagnostic;
+pub mod emit;
 pub mod models;
 pub mod parse;
 pub mod scene;
 pub mod specialize;
+pub use config::{Config, GenerateError, Generated};

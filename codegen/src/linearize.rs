@@ -13,8 +13,9 @@
 use crate::derive::{Kinematics, Names, Site};
 use crate::sym::{Atom, Expr, Idx, Monomial, Q};
 use kanegen_runtime::ir::{
-    CoordRef, DerivedSystem, Domain, EquationFamily, FieldInfo, Index, Integrand, Kernel, ModeFactor,
-    MotionMonomial, MotionPoly, Output, OutputTerm, SignalRef, Term, TermKind, WeightMonomial, WeightPoly,
+    CoordRef, DerivedSystem, Domain, EquationFamily, FieldInfo, Index, Integrand, Kernel,
+    ModeFactor, MotionMonomial, MotionPoly, Output, OutputTerm, SignalRef, Term, TermKind,
+    WeightMonomial, WeightPoly,
 };
 use std::collections::BTreeMap;
 
@@ -25,7 +26,10 @@ fn reduce_double_integrals(e: &Expr, upper: &Expr) -> Expr {
         let ints: Vec<usize> = (0..m.atoms.len())
             .filter(|&k| matches!(&m.atoms[k].0, Atom::Int(i) if i.var == 1))
             .collect();
-        let has_mode0 = m.atoms.iter().any(|(a, _)| matches!(a, Atom::Mode { var: 0, .. }));
+        let has_mode0 = m
+            .atoms
+            .iter()
+            .any(|(a, _)| matches!(a, Atom::Mode { var: 0, .. }));
         if ints.len() != 1 || m.atoms[ints[0]].1 != 1 || has_mode0 {
             out = out.add(&Expr::from_monomials(vec![m.clone()]));
             continue;
@@ -132,6 +136,12 @@ fn q_of(r: kanegen_runtime::ir::Rational) -> Q {
     Q::new(i128::from(r.num), i128::from(r.den))
 }
 
+/// x power, constants, modes, nested integrands.
+type SpatialParts = (u32, Vec<(String, u32)>, Vec<ModeFactor>, Vec<Integrand>);
+
+/// Output terms grouped by coordinates, modes and nesting.
+type OutputGroups = BTreeMap<(Vec<CoordRef>, Vec<ModeFactor>, Vec<Integrand>), Vec<WeightMonomial>>;
+
 /// Spatial part of a monomial at depth `var`: (weight monomial without
 /// coefficient, modes, nested integrands). Index map sends summation indices
 /// to `J` (the coordinate's) or `I`.
@@ -140,7 +150,7 @@ fn spatial_integrand(
     var: u8,
     names: &Names,
     index_of: &impl Fn(Idx) -> Option<Index>,
-) -> Option<(u32, Vec<(String, u32)>, Vec<ModeFactor>, Vec<Integrand>)> {
+) -> Option<SpatialParts> {
     let mut x_power = 0;
     let mut constants = Vec::new();
     let mut modes = Vec::new();
@@ -165,7 +175,8 @@ fn spatial_integrand(
                 }
             }
             Atom::Int(int) if int.var == var + 1 => {
-                let (xp, cs, ms, ns) = spatial_integrand(&int.body.atoms, var + 1, names, index_of)?;
+                let (xp, cs, ms, ns) =
+                    spatial_integrand(&int.body.atoms, var + 1, names, index_of)?;
                 let inner = Integrand {
                     weight: canonical_weight(vec![WeightMonomial {
                         coeff: kanegen_runtime::ir::Rational::ONE,
@@ -232,7 +243,9 @@ fn split(m: &Monomial, names: &Names) -> Result<Split, String> {
         }
     };
     let (x_power, constants, modes, nested) = spatial_integrand(&spatial, 0, names, &index_of)
-        .ok_or_else(|| format!("a term has a spatial factor the kernel table cannot represent: {m:?}"))?;
+        .ok_or_else(|| {
+            format!("a term has a spatial factor the kernel table cannot represent: {m:?}")
+        })?;
     Ok(Split {
         coord,
         motion,
@@ -243,7 +256,13 @@ fn split(m: &Monomial, names: &Names) -> Result<Split, String> {
     })
 }
 
-type GroupKey = (Option<CoordRef>, Vec<(SignalRef, u32)>, Domain, Vec<ModeFactor>, Vec<Integrand>);
+type GroupKey = (
+    Option<CoordRef>,
+    Vec<(SignalRef, u32)>,
+    Domain,
+    Vec<ModeFactor>,
+    Vec<Integrand>,
+);
 
 /// Collect one field's Kane integrands into terms.
 fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<Term>, String> {
@@ -251,10 +270,14 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
     let mut groups: BTreeMap<GroupKey, Vec<WeightMonomial>> = BTreeMap::new();
     for c in &k.equations[f] {
         let (domain, integrand) = match &c.site {
-            Site::Body => (Domain::Integral, reduce_double_integrals(&c.integrand, &k.upper)),
+            Site::Body => (
+                Domain::Integral,
+                reduce_double_integrals(&c.integrand, &k.upper),
+            ),
             Site::Point(at) => (
                 Domain::Point {
-                    at: weight_of(at, &k.names).ok_or("a point mass position must be an expression of constants")?,
+                    at: weight_of(at, &k.names)
+                        .ok_or("a point mass position must be an expression of constants")?,
                 },
                 c.integrand.clone(),
             ),
@@ -281,11 +304,12 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
         if w.terms.is_empty() {
             continue;
         }
-        let content = w
-            .terms
-            .iter()
-            .fold(Q::ZERO, |g, t| g.gcd(q_of(t.coeff)));
-        let content = if w.terms[0].coeff.num < 0 { -content } else { content };
+        let content = w.terms.iter().fold(Q::ZERO, |g, t| g.gcd(q_of(t.coeff)));
+        let content = if w.terms[0].coeff.num < 0 {
+            -content
+        } else {
+            content
+        };
         let normalized = WeightPoly {
             terms: w
                 .terms
@@ -305,7 +329,11 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
                 nested,
             },
         };
-        let e = kernels.entry((coord, kernel)).or_default().entry(motion).or_insert(Q::ZERO);
+        let e = kernels
+            .entry((coord, kernel))
+            .or_default()
+            .entry(motion)
+            .or_insert(Q::ZERO);
         *e = *e + content;
     }
     // Step 3: terms, with kinds. Forcing is moved to the right-hand side.
@@ -343,17 +371,19 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
             kernel,
         });
     }
-    terms.sort_by(|a, b| (a.kind, &a.coordinate, &a.kernel).cmp(&(b.kind, &b.coordinate, &b.kernel)));
+    terms.sort_by(|a, b| {
+        (a.kind, &a.coordinate, &a.kernel).cmp(&(b.kind, &b.coordinate, &b.kernel))
+    });
     Ok(terms)
 }
 
 /// Outputs: the displacement components at the end of the domain.
 fn outputs(k: &Kinematics) -> Result<Vec<Output>, String> {
-    let at = weight_of(&k.upper, &k.names).ok_or("the domain's upper end must be an expression of constants")?;
+    let at = weight_of(&k.upper, &k.names)
+        .ok_or("the domain's upper end must be an expression of constants")?;
     let mut out = Vec::new();
     for (c, comp) in k.displacement.0.iter().enumerate() {
-        let mut groups: BTreeMap<(Vec<CoordRef>, Vec<ModeFactor>, Vec<Integrand>), Vec<WeightMonomial>> =
-            BTreeMap::new();
+        let mut groups: OutputGroups = BTreeMap::new();
         for m in comp.terms() {
             let mut coords: Vec<(CoordRef, Idx)> = Vec::new();
             let mut spatial = Vec::new();
@@ -370,7 +400,9 @@ fn outputs(k: &Kinematics) -> Result<Vec<Output>, String> {
                             ));
                         }
                     }
-                    Atom::Signal { .. } => return Err("the displacement depends on the prescribed motion".into()),
+                    Atom::Signal { .. } => {
+                        return Err("the displacement depends on the prescribed motion".into());
+                    }
                     _ => spatial.push((a.clone(), *p)),
                 }
             }
@@ -386,8 +418,9 @@ fn outputs(k: &Kinematics) -> Result<Vec<Output>, String> {
                     None
                 }
             };
-            let (x_power, constants, modes, nested) = spatial_integrand(&spatial, 0, &k.names, &index_of)
-                .ok_or("an output has a spatial factor the kernel table cannot represent")?;
+            let (x_power, constants, modes, nested) =
+                spatial_integrand(&spatial, 0, &k.names, &index_of)
+                    .ok_or("an output has a spatial factor the kernel table cannot represent")?;
             groups
                 .entry((coords.into_iter().map(|c| c.0).collect(), modes, nested))
                 .or_default()
@@ -456,7 +489,8 @@ fn max_derivatives(eqs: &[EquationFamily], outs: &[Output], field: &str) -> u8 {
 /// A message when a term cannot be represented (a description whose
 /// equations are not linearizable into the table's form).
 pub fn linearize(k: &Kinematics) -> Result<DerivedSystem, String> {
-    let upper = weight_of(&k.upper, &k.names).ok_or("the domain's upper end must be an expression of constants")?;
+    let upper = weight_of(&k.upper, &k.names)
+        .ok_or("the domain's upper end must be an expression of constants")?;
     let mut equations = Vec::new();
     for (f, meta) in k.names.fields.iter().enumerate() {
         equations.push(EquationFamily {

@@ -4,6 +4,18 @@
 //! - [`system`]: the traits that generated kernels and the generic path implement;
 //! - [`motion`]: the prescribed motion signals as the systems see them.
 
+pub mod assemble;
+pub mod csv;
+pub mod generic;
+#[cfg(feature = "solvers")]
+pub mod integrate;
 pub mod ir;
+pub mod kernels;
+pub mod modes;
 pub mod motion;
+pub mod profile;
+pub mod quadrature;
 pub mod system;
+
+/// The nalgebra version the generated kernels are written against.
+pub use nalgebra;

@@ -39,13 +39,19 @@ impl std::str::FromStr for Format {
             "latex" | "tex" => Ok(Format::Latex),
             "json" => Ok(Format::Json),
             "text" | "txt" => Ok(Format::Text),
-            other => Err(format!("unknown audit format `{other}`: expected markdown, latex, json or text")),
+            other => Err(format!(
+                "unknown audit format `{other}`: expected markdown, latex, json or text"
+            )),
         }
     }
 }
 
 fn style(f: Format) -> Style {
-    if matches!(f, Format::Text) { Style::Text } else { Style::Latex }
+    if matches!(f, Format::Text) {
+        Style::Text
+    } else {
+        Style::Latex
+    }
 }
 
 fn math(f: Format, s: &str) -> String {
@@ -62,11 +68,16 @@ fn heading(out: &mut String, f: Format, level: usize, text: &str) {
             let _ = writeln!(out, "{} {text}\n", "#".repeat(level));
         }
         Format::Latex => {
-            let cmd = ["section*", "subsection*", "subsubsection*", "paragraph"][level.clamp(1, 4) - 1];
+            let cmd =
+                ["section*", "subsection*", "subsubsection*", "paragraph"][level.clamp(1, 4) - 1];
             let _ = writeln!(out, "\\{cmd}{{{}}}\n", text.replace('`', ""));
         }
         _ => {
-            let _ = writeln!(out, "{text}\n{}\n", if level == 1 { "=" } else { "-" }.repeat(text.len()));
+            let _ = writeln!(
+                out,
+                "{text}\n{}\n",
+                if level == 1 { "=" } else { "-" }.repeat(text.len())
+            );
         }
     }
 }
@@ -168,8 +179,19 @@ fn family(out: &mut String, d: &Derivation, f: Format, eq: &EquationFamily) {
         .iter()
         .find(|m| m.name == eq.field)
         .and_then(|m| m.direction)
-        .map_or(String::new(), |k| format!(" (direction {})", names.basis[k as usize]));
-    heading(out, f, 3, &format!("Equations of `{}`{dir}, i = 1..{}", eq.field, count_of(names, &eq.field)));
+        .map_or(String::new(), |k| {
+            format!(" (direction {})", names.basis[k as usize])
+        });
+    heading(
+        out,
+        f,
+        3,
+        &format!(
+            "Equations of `{}`{dir}, i = 1..{}",
+            eq.field,
+            count_of(names, &eq.field)
+        ),
+    );
     let kinds = [
         TermKind::Mass,
         TermKind::Gyroscopic,
@@ -183,7 +205,11 @@ fn family(out: &mut String, d: &Derivation, f: Format, eq: &EquationFamily) {
         if terms.is_empty() {
             continue;
         }
-        let side = if kind == TermKind::Forcing { " (right-hand side)" } else { "" };
+        let side = if kind == TermKind::Forcing {
+            " (right-hand side)"
+        } else {
+            ""
+        };
         match f {
             Format::Text => {
                 let _ = writeln!(out, "  {}{side}:", kind.label());
@@ -226,7 +252,10 @@ pub fn render(d: &Derivation, f: Format) -> String {
     let st = style(f);
     let k = &d.kinematics;
     let mut out = String::new();
-    let title = names.title.as_deref().map_or(String::new(), |t| format!(": {t}"));
+    let title = names
+        .title
+        .as_deref()
+        .map_or(String::new(), |t| format!(": {t}"));
     heading(&mut out, f, 1, &format!("Model `{}`{title}", names.model));
     let conv = "Sums over repeated mode indices (j, k) are implied; i is the equation index. \
                 Equations read: mass + gyroscopic + damping + stiffness + stiffness correction = forcing.";
@@ -244,12 +273,25 @@ pub fn render(d: &Derivation, f: Format) -> String {
                 format!("({}) {b}", notation::expr(names, &v.0[c], st))
             })
             .collect();
-        if comps.is_empty() { "0".into() } else { comps.join(" + ") }
+        if comps.is_empty() {
+            "0".into()
+        } else {
+            comps.join(" + ")
+        }
     };
     let lines = [
-        (format!("displacement {}", names.displacement), vec(&k.displacement)),
-        ("velocity vP (first order)".to_string(), vec(&k.velocity.truncate(1))),
-        ("acceleration aP (first order)".to_string(), vec(&k.acceleration)),
+        (
+            format!("displacement {}", names.displacement),
+            vec(&k.displacement),
+        ),
+        (
+            "velocity vP (first order)".to_string(),
+            vec(&k.velocity.truncate(1)),
+        ),
+        (
+            "acceleration aP (first order)".to_string(),
+            vec(&k.acceleration),
+        ),
     ];
     for (label, v) in &lines {
         match f {
@@ -278,11 +320,26 @@ pub fn render(d: &Derivation, f: Format) -> String {
     if !k.hand.is_empty() {
         heading(&mut out, f, 2, "Hand-stated items");
         for h in &k.hand {
-            let mode = if h.mode == HandMode::Check { "checked" } else { "used as given" };
-            if h.difference.is_zero() {
-                item(&mut out, f, &format!("{} ({mode}): agrees with the derivation term by term", h.what));
+            let mode = if h.mode == HandMode::Check {
+                "checked"
             } else {
-                item(&mut out, f, &format!("{} ({mode}): DIFFERS; derived minus stated =", h.what));
+                "used as given"
+            };
+            if h.difference.is_zero() {
+                item(
+                    &mut out,
+                    f,
+                    &format!(
+                        "{} ({mode}): agrees with the derivation term by term",
+                        h.what
+                    ),
+                );
+            } else {
+                item(
+                    &mut out,
+                    f,
+                    &format!("{} ({mode}): DIFFERS; derived minus stated =", h.what),
+                );
                 for c in 0..3 {
                     for m in h.difference.0[c].terms() {
                         let e = crate::sym::Expr::from_monomials(vec![m.clone()]);
@@ -343,18 +400,40 @@ pub fn diff(a: &Derivation, b: &Derivation, f: Format) -> String {
     let st = style(f);
     let mut out = String::new();
     let (na, nb) = (&a.kinematics.names, &b.kinematics.names);
-    heading(&mut out, f, 1, &format!("Differences between `{}` and `{}`", na.model, nb.model));
+    heading(
+        &mut out,
+        f,
+        1,
+        &format!("Differences between `{}` and `{}`", na.model, nb.model),
+    );
     let mut any = false;
     let mut json = Vec::new();
     for ea in &a.system.equations {
         let dir = direction_name(na, &ea.field);
-        let Some(eb) = b.system.equations.iter().find(|e| direction_name(nb, &e.field) == dir) else {
+        let Some(eb) = b
+            .system
+            .equations
+            .iter()
+            .find(|e| direction_name(nb, &e.field) == dir)
+        else {
             continue;
         };
         let ka: Vec<String> = ea.terms.iter().map(|t| canonical_term(na, t)).collect();
         let kb: Vec<String> = eb.terms.iter().map(|t| canonical_term(nb, t)).collect();
-        let only_a: Vec<&Term> = ea.terms.iter().zip(&ka).filter(|(_, k)| !kb.contains(k)).map(|(t, _)| t).collect();
-        let only_b: Vec<&Term> = eb.terms.iter().zip(&kb).filter(|(_, k)| !ka.contains(k)).map(|(t, _)| t).collect();
+        let only_a: Vec<&Term> = ea
+            .terms
+            .iter()
+            .zip(&ka)
+            .filter(|(_, k)| !kb.contains(k))
+            .map(|(t, _)| t)
+            .collect();
+        let only_b: Vec<&Term> = eb
+            .terms
+            .iter()
+            .zip(&kb)
+            .filter(|(_, k)| !ka.contains(k))
+            .map(|(t, _)| t)
+            .collect();
         if only_a.is_empty() && only_b.is_empty() {
             continue;
         }
@@ -368,7 +447,15 @@ pub fn diff(a: &Derivation, b: &Derivation, f: Format) -> String {
             }));
             continue;
         }
-        heading(&mut out, f, 2, &format!("Equations of `{}` / `{}` (direction {dir})", ea.field, eb.field));
+        heading(
+            &mut out,
+            f,
+            2,
+            &format!(
+                "Equations of `{}` / `{}` (direction {dir})",
+                ea.field, eb.field
+            ),
+        );
         for (label, terms, names, d) in [(&na.model, &only_a, na, a), (&nb.model, &only_b, nb, b)] {
             if terms.is_empty() {
                 continue;
@@ -377,7 +464,11 @@ pub fn diff(a: &Derivation, b: &Derivation, f: Format) -> String {
             let upper = upper_text(d, st);
             let _ = writeln!(out, "Only in `{label}`:\n");
             for t in terms.iter() {
-                let line = format!("[{}] {}", t.kind.label(), term_line(names, &density, &upper, t, st));
+                let line = format!(
+                    "[{}] {}",
+                    t.kind.label(),
+                    term_line(names, &density, &upper, t, st)
+                );
                 match f {
                     Format::Text => {
                         let _ = writeln!(out, "    {line}");

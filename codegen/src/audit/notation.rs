@@ -43,7 +43,11 @@ fn var_name(names: &Names, v: u8, style: Style) -> String {
 /// A signal's name, with its time derivative marked (`dw3`, `\dot\omega_3`).
 #[must_use]
 pub fn signal(names: &Names, k: u8, d: u8, style: Style) -> String {
-    let base = names.signals.get(k as usize).cloned().unwrap_or_else(|| format!("sig{k}"));
+    let base = names
+        .signals
+        .get(k as usize)
+        .cloned()
+        .unwrap_or_else(|| format!("sig{k}"));
     match style {
         Style::Text => format!("{}{}", "d".repeat(d as usize), base),
         Style::Latex => {
@@ -102,14 +106,19 @@ fn primes(d: u8, style: Style) -> String {
     match (style, d) {
         (_, 0) => String::new(),
         (Style::Text, d) if d <= 3 => "'".repeat(d as usize),
-        (Style::Latex, d) if d <= 3 => "\\prime".repeat(d as usize).replace("\\prime\\prime", "\\prime\\prime"),
+        (Style::Latex, d) if d <= 3 => "\\prime".repeat(d as usize),
         (_, d) => format!("({d})"),
     }
 }
 
 fn mode(names: &Names, field: &str, index: &str, deriv: u8, at: &str, style: Style) -> String {
     match style {
-        Style::Text => format!("phi{}_{},{}({at})", primes(deriv, style), field_short(names, field), index),
+        Style::Text => format!(
+            "phi{}_{},{}({at})",
+            primes(deriv, style),
+            field_short(names, field),
+            index
+        ),
         Style::Latex => {
             let p = if deriv == 0 {
                 String::new()
@@ -124,7 +133,15 @@ fn mode(names: &Names, field: &str, index: &str, deriv: u8, at: &str, style: Sty
 fn coord(names: &Names, field: &str, index: &str, order: u8, style: Style) -> String {
     let _ = names;
     match style {
-        Style::Text => format!("{}_{},{}", ["q", "qd", "qdd"].get(order as usize).copied().unwrap_or("q?"), field, index),
+        Style::Text => format!(
+            "{}_{},{}",
+            ["q", "qd", "qdd"]
+                .get(order as usize)
+                .copied()
+                .unwrap_or("q?"),
+            field,
+            index
+        ),
         Style::Latex => {
             let base = match order {
                 0 => "q".to_string(),
@@ -151,11 +168,20 @@ fn atom(names: &Names, a: &Atom, style: Style) -> String {
     match a {
         Atom::Const(c) => {
             let n = &names.constants[*c as usize];
-            if style == Style::Latex { latex_name(n) } else { n.clone() }
+            if style == Style::Latex {
+                latex_name(n)
+            } else {
+                n.clone()
+            }
         }
         Atom::Signal { k, d } => signal(names, *k, *d, style),
         Atom::Var(v) => var_name(names, *v, style),
-        Atom::Mode { field, idx: i, deriv, var } => mode(
+        Atom::Mode {
+            field,
+            idx: i,
+            deriv,
+            var,
+        } => mode(
             names,
             &names.fields[*field as usize].name,
             &idx(*i),
@@ -163,7 +189,17 @@ fn atom(names: &Names, a: &Atom, style: Style) -> String {
             &var_name(names, *var, style),
             style,
         ),
-        Atom::Coord { field, idx: i, order } => coord(names, &names.fields[*field as usize].name, &idx(*i), *order, style),
+        Atom::Coord {
+            field,
+            idx: i,
+            order,
+        } => coord(
+            names,
+            &names.fields[*field as usize].name,
+            &idx(*i),
+            *order,
+            style,
+        ),
         Atom::Int(int) => {
             let upper = var_name(names, int.var - 1, style);
             let v = var_name(names, int.var, style);
@@ -177,14 +213,26 @@ fn atom(names: &Names, a: &Atom, style: Style) -> String {
 }
 
 fn monomial_body(names: &Names, m: &Monomial, style: Style) -> String {
-    let sep = if style == Style::Latex { " " } else { " " };
-    let parts: Vec<String> = m.atoms.iter().map(|(a, p)| pow(atom(names, a, style), *p, style)).collect();
-    if parts.is_empty() { "1".into() } else { parts.join(sep) }
+    let sep = " ";
+    let parts: Vec<String> = m
+        .atoms
+        .iter()
+        .map(|(a, p)| pow(atom(names, a, style), *p, style))
+        .collect();
+    if parts.is_empty() {
+        "1".into()
+    } else {
+        parts.join(sep)
+    }
 }
 
 fn coeff_prefix(q: Q, first: bool, has_rest: bool, style: Style) -> String {
     let sign = if q.is_negative() {
-        if first { "-".to_string() } else { " - ".to_string() }
+        if first {
+            "-".to_string()
+        } else {
+            " - ".to_string()
+        }
     } else if first {
         String::new()
     } else {
@@ -196,7 +244,12 @@ fn coeff_prefix(q: Q, first: bool, has_rest: bool, style: Style) -> String {
     } else if a.den() == 1 {
         format!("{}{}", a.num(), if has_rest { " " } else { "" })
     } else if style == Style::Latex {
-        format!("\\frac{{{}}}{{{}}}{}", a.num(), a.den(), if has_rest { " " } else { "" })
+        format!(
+            "\\frac{{{}}}{{{}}}{}",
+            a.num(),
+            a.den(),
+            if has_rest { " " } else { "" }
+        )
     } else {
         format!("{}/{}{}", a.num(), a.den(), if has_rest { " " } else { "" })
     };
@@ -211,7 +264,11 @@ pub fn expr(names: &Names, e: &Expr, style: Style) -> String {
     }
     let mut s = String::new();
     for (k, m) in e.terms().iter().enumerate() {
-        let body = if m.atoms.is_empty() { String::new() } else { monomial_body(names, m, style) };
+        let body = if m.atoms.is_empty() {
+            String::new()
+        } else {
+            monomial_body(names, m, style)
+        };
         s.push_str(&coeff_prefix(m.coeff, k == 0, !m.atoms.is_empty(), style));
         s.push_str(&body);
     }
@@ -232,7 +289,12 @@ pub fn motion(names: &Names, m: &MotionPoly, style: Style) -> String {
             .iter()
             .map(|(sig, p)| pow(signal(names, sig.signal, sig.derivative, style), *p, style))
             .collect();
-        s.push_str(&coeff_prefix(rational(t.coeff), k == 0, !parts.is_empty(), style));
+        s.push_str(&coeff_prefix(
+            rational(t.coeff),
+            k == 0,
+            !parts.is_empty(),
+            style,
+        ));
         s.push_str(&parts.join(" "));
     }
     s
@@ -246,12 +308,27 @@ pub fn weight(names: &Names, w: &WeightPoly, var: &str, style: Style) -> String 
         let mut parts: Vec<String> = t
             .constants
             .iter()
-            .map(|(c, p)| pow(if style == Style::Latex { latex_name(c) } else { c.clone() }, *p, style))
+            .map(|(c, p)| {
+                pow(
+                    if style == Style::Latex {
+                        latex_name(c)
+                    } else {
+                        c.clone()
+                    },
+                    *p,
+                    style,
+                )
+            })
             .collect();
         if t.x_power > 0 {
             parts.push(pow(var.to_string(), t.x_power, style));
         }
-        s.push_str(&coeff_prefix(rational(t.coeff), k == 0, !parts.is_empty(), style));
+        s.push_str(&coeff_prefix(
+            rational(t.coeff),
+            k == 0,
+            !parts.is_empty(),
+            style,
+        ));
         s.push_str(&parts.join(" "));
     }
     let _ = names;
@@ -277,7 +354,14 @@ fn integrand(names: &Names, it: &Integrand, depth: u8, style: Style) -> String {
         }
     }
     for m in &it.modes {
-        parts.push(mode(names, &m.field, index_name(m.index), m.derivative, &v, style));
+        parts.push(mode(
+            names,
+            &m.field,
+            index_name(m.index),
+            m.derivative,
+            &v,
+            style,
+        ));
     }
     for n in &it.nested {
         let inner_v = var_name(names, depth + 1, style);
@@ -287,7 +371,11 @@ fn integrand(names: &Names, it: &Integrand, depth: u8, style: Style) -> String {
             Style::Latex => format!("\\left[\\int_0^{{{v}}} {body} \\, d{inner_v}\\right]"),
         });
     }
-    if parts.is_empty() { "1".into() } else { parts.join(" ") }
+    if parts.is_empty() {
+        "1".into()
+    } else {
+        parts.join(" ")
+    }
 }
 
 /// A kernel, written out: `int_0^L rho phi_u2,i(x) phi_u2,j(x) dx`.

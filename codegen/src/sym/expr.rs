@@ -204,7 +204,8 @@ impl Monomial {
     }
 
     fn map_idx(&self, f: &mut impl FnMut(Idx) -> Idx) -> Monomial {
-        let mut atoms: Vec<(Atom, u32)> = self.atoms.iter().map(|(a, p)| (a.map_idx(f), *p)).collect();
+        let mut atoms: Vec<(Atom, u32)> =
+            self.atoms.iter().map(|(a, p)| (a.map_idx(f), *p)).collect();
         merge_atoms(&mut atoms);
         Monomial {
             coeff: self.coeff,
@@ -249,7 +250,11 @@ impl Monomial {
         }
         let mut order: Vec<usize> = (0..self.atoms.len()).collect();
         let masked: Vec<Atom> = self.atoms.iter().map(|(a, _)| a.masked()).collect();
-        order.sort_by(|&x, &y| masked[x].cmp(&masked[y]).then(self.atoms[x].1.cmp(&self.atoms[y].1)));
+        order.sort_by(|&x, &y| {
+            masked[x]
+                .cmp(&masked[y])
+                .then(self.atoms[x].1.cmp(&self.atoms[y].1))
+        });
         let mut map: BTreeMap<u32, u32> = BTreeMap::new();
         for &k in &order {
             self.atoms[k].0.visit_idx(&mut |i| {
@@ -458,7 +463,12 @@ impl Expr {
     #[must_use]
     pub fn truncate(&self, max: u32) -> Expr {
         Expr {
-            terms: self.terms.iter().filter(|m| m.order() <= max).cloned().collect(),
+            terms: self
+                .terms
+                .iter()
+                .filter(|m| m.order() <= max)
+                .cloned()
+                .collect(),
         }
     }
 
@@ -466,7 +476,12 @@ impl Expr {
     #[must_use]
     pub fn order_part(&self, k: u32) -> Expr {
         Expr {
-            terms: self.terms.iter().filter(|m| m.order() == k).cloned().collect(),
+            terms: self
+                .terms
+                .iter()
+                .filter(|m| m.order() == k)
+                .cloned()
+                .collect(),
         }
     }
 
@@ -527,9 +542,7 @@ impl Expr {
                 var: *var,
             })]),
             // d/dv int_0^v f(s) ds = f(v): rename the integration variable to v.
-            Atom::Int(int) if int.var == v + 1 => {
-                Some(vec![int.body.shift_vars(int.var, -1)])
-            }
+            Atom::Int(int) if int.var == v + 1 => Some(vec![int.body.shift_vars(int.var, -1)]),
             _ => None,
         })
     }
@@ -568,7 +581,12 @@ impl Expr {
     /// Rename spatial variables `v >= from` by `delta`.
     #[must_use]
     pub fn shift_vars(&self, from: u8, delta: i8) -> Expr {
-        Expr::from_monomials(self.terms.iter().map(|m| m.shift_vars(from, delta)).collect())
+        Expr::from_monomials(
+            self.terms
+                .iter()
+                .map(|m| m.shift_vars(from, delta))
+                .collect(),
+        )
     }
 
     /// `int_0^{Var(var - 1)} self ds`, where `self` is already written in
@@ -578,8 +596,11 @@ impl Expr {
     pub fn integrate_from_zero(&self, var: u8) -> Expr {
         let mut out = Vec::new();
         for m in &self.terms {
-            let (dep, indep): (Vec<_>, Vec<_>) =
-                m.atoms.iter().cloned().partition(|(a, _)| a.depends_on_var(var));
+            let (dep, indep): (Vec<_>, Vec<_>) = m
+                .atoms
+                .iter()
+                .cloned()
+                .partition(|(a, _)| a.depends_on_var(var));
             let mut atoms = indep;
             if dep.is_empty() {
                 // int_0^u c ds = c u

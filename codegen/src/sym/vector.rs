@@ -28,7 +28,11 @@ impl Vector {
     /// Sum.
     #[must_use]
     pub fn add(&self, o: &Vector) -> Vector {
-        Vector([self.0[0].add(&o.0[0]), self.0[1].add(&o.0[1]), self.0[2].add(&o.0[2])])
+        Vector([
+            self.0[0].add(&o.0[0]),
+            self.0[1].add(&o.0[1]),
+            self.0[2].add(&o.0[2]),
+        ])
     }
 
     /// Difference.

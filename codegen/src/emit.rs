@@ -1,0 +1,1777 @@
+//! Emission: a [`Specialized`] system to Rust tokens (`quote!`), and the
+//! tokens of a file to formatted source (`syn` + `prettyplease`) with the
+//! `@generated` header.
+//!
+//! # What a kernel looks like
+//!
+//! For each kept field `a` with `n_a` modes, the coordinates `q_a` sit at a
+//! fixed offset of `q` (`n = sum n_a`), and the state is `y = [q; qdot]`
+//! (`N = 2 n`). Every surviving term's motion factor is split into
+//! monomials; the scene's known values are folded in ([`fold_monomial`]);
+//! monomials are grouped by their time-varying part (`1`, `w3`, `w3^2`,
+//! `dw3`, ...). Each group `g` gets the physical matrices `K_g` (multiplying
+//! `q`), `G_g` (multiplying `qdot`) and `F_g` (forcing), and the
+//! pre-multiplied `A_g = -M^-1 [K_g G_g]` and `B_g = M^-1 F_g`, so that
+//!
+//! ```text
+//! qdd = sum_g c_g(t) (A_g y + B_g),   c_g = the group's monomial at t
+//! ```
+//!
+//! is a handful of fixed-size `gemv`/`axpy` calls. With beam properties
+//! baked, the physical matrices are literals and `M^-1`, `A_g`, `B_g` are
+//! computed by `const fn`s at compile time
+//! ([`kanegen_runtime::kernels`]); with run-time beam properties everything
+//! is assembled once in the constructor through the runtime's quadrature.
+
+use crate::scene::SignalClass;
+use crate::specialize::{Specialized, fold_monomial, render_term, signal_name};
+use kanegen_runtime::generic::{OutputMatrix, TermMatrix};
+use kanegen_runtime::ir::{
+    CoordRef, DerivedSystem, Domain, EquationFamily, FieldInfo, Index, Integrand, Kernel,
+    ModeFactor, MotionMonomial, MotionPoly, Output, OutputTerm, Rational, SignalRef, Term,
+    TermKind, WeightMonomial, WeightPoly,
+};
+use proc_macro2::{Ident, TokenStream};
+use quote::{format_ident, quote};
+use std::collections::{BTreeMap, BTreeSet};
+
+/// A failure to emit a kernel.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum EmitError {
+    /// A term multiplying accelerations has a motion-dependent factor.
+    #[error("model `{model}`: {term}: a mass term must have a constant motion factor")]
+    NonConstantMass {
+        /// Model name.
+        model: String,
+        /// The term, rendered.
+        term: String,
+    },
+    /// A coordinate's time-derivative order cannot be used where it appears.
+    #[error("model `{model}`: {what}: time-derivative order {order} is not supported here")]
+    UnsupportedOrder {
+        /// Model name.
+        model: String,
+        /// The term or output, rendered.
+        what: String,
+        /// The order.
+        order: u8,
+    },
+    /// Nothing is left to integrate.
+    #[error(
+        "scene `{scene}` of model `{model}` leaves no degree of freedom (every field was dropped); \
+         check the wanted outputs and the initially nonzero fields"
+    )]
+    Empty {
+        /// Model.
+        model: String,
+        /// Scene.
+        scene: String,
+    },
+    /// A baked kernel value is missing or not finite.
+    #[error("model `{model}`: {what}: {message}")]
+    KernelValue {
+        /// Model.
+        model: String,
+        /// The term, rendered.
+        what: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The baked mass matrix is singular.
+    #[error("model `{model}`: the mass matrix of the kept coordinates is singular")]
+    SingularMass {
+        /// Model.
+        model: String,
+    },
+    /// A name cannot be turned into a Rust identifier.
+    #[error("`{name}` cannot be used as a Rust identifier ({what})")]
+    BadIdentifier {
+        /// The name.
+        name: String,
+        /// What it names.
+        what: String,
+    },
+    /// The emitted tokens do not parse (a generator bug).
+    #[error("internal error: the generated tokens do not parse: {message}")]
+    Unparsable {
+        /// The parser's message.
+        message: String,
+        /// The raw tokens, for inspection.
+        tokens: String,
+    },
+}
+
+/// Numeric values for a kernel whose beam properties are baked at build time.
+#[derive(Clone, Copy, Debug)]
+pub struct BakedValues<'a> {
+    /// Every term's matrix, from [`kanegen_runtime::generic::term_matrices`]
+    /// applied to the specialized system.
+    pub terms: &'a [TermMatrix],
+    /// Every output term's matrix, from
+    /// [`kanegen_runtime::generic::output_matrices`].
+    pub outputs: &'a [OutputMatrix],
+}
+
+/// Options of [`emit_kernel`].
+#[derive(Clone, Debug)]
+pub struct EmitOptions<'a> {
+    /// Name of the generated type (CamelCase).
+    pub type_name: String,
+    /// `Some`: beam properties baked (literals); `None`: run-time parameters
+    /// of the constructor.
+    pub baked: Option<BakedValues<'a>>,
+}
+
+/// What was emitted for one kernel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KernelSummary {
+    /// The generated type.
+    pub type_name: String,
+    /// Scene name.
+    pub scene: String,
+    /// State dimension `N`.
+    pub state_dim: usize,
+    /// Kept fields with their mode counts.
+    pub fields: Vec<(String, usize)>,
+    /// Whether the system is linear time-invariant.
+    pub time_invariant: bool,
+    /// Signals (and rates) read from the motion source at run time.
+    pub varying: Vec<String>,
+    /// Constructor parameters for constant signals (and rates).
+    pub parameters: Vec<String>,
+    /// Names of the motion groups (`1`, `w3`, `w3^2`, ...).
+    pub groups: Vec<String>,
+    /// Wanted outputs.
+    pub outputs: Vec<String>,
+    /// Whether beam properties are baked.
+    pub baked: bool,
+}
+
+/// An emitted kernel: its items and a summary.
+#[derive(Clone, Debug)]
+pub struct EmittedKernel {
+    /// The items (struct and impls).
+    pub tokens: TokenStream,
+    /// What they are.
+    pub summary: KernelSummary,
+}
+
+type Factors = Vec<(SignalRef, u32)>;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+enum Slot {
+    K,
+    G,
+    F,
+}
+
+impl Slot {
+    fn prefix(self) -> &'static str {
+        match self {
+            Slot::K => "K",
+            Slot::G => "G",
+            Slot::F => "F",
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Contribution {
+    e: usize,
+    t: usize,
+    row: usize,
+    col: Option<usize>,
+    coeff: f64,
+    params: Factors,
+    what: String,
+}
+
+#[derive(Clone, Debug)]
+struct Group {
+    varying: Factors,
+    slots: BTreeMap<Slot, Vec<Contribution>>,
+    /// Baked: dense values per (slot, params) part, zero parts removed.
+    parts: BTreeMap<Slot, Vec<(Factors, Vec<f64>)>>,
+}
+
+#[derive(Clone, Debug)]
+struct Param {
+    signal: u8,
+    derivative: u8,
+    name: String,
+}
+
+struct Plan<'s> {
+    spec: &'s Specialized,
+    counts: Vec<usize>,
+    offsets: Vec<usize>,
+    n: usize,
+    mass: Vec<Contribution>,
+    groups: Vec<Group>,
+    params: Vec<Param>,
+    /// Per-signal variable names (lower-case identifiers).
+    signal_vars: Vec<[String; 2]>,
+    baked: Option<BakedValues<'s>>,
+    mass_values: Vec<f64>,
+    type_name: String,
+}
+
+fn ident(name: &str, what: &str) -> Result<Ident, EmitError> {
+    syn::parse_str::<Ident>(name).map_err(|_| EmitError::BadIdentifier {
+        name: name.into(),
+        what: what.into(),
+    })
+}
+
+fn lit(v: f64) -> TokenStream {
+    // `{:?}` is the shortest representation that round-trips, and always a
+    // valid float literal (`1.0`, `0.1`, `1e-7`, `-3.5e20`).
+    let s = format!("{v:?}");
+    s.parse().unwrap_or_else(|_| quote!(::core::f64::NAN))
+}
+
+fn usize_lit(v: usize) -> TokenStream {
+    let l = proc_macro2::Literal::usize_unsuffixed(v);
+    quote!(#l)
+}
+
+fn doc(text: &str) -> TokenStream {
+    let lines: Vec<TokenStream> = text
+        .lines()
+        .map(|l| {
+            let l = format!(" {l}");
+            let l = if l.trim().is_empty() {
+                String::new()
+            } else {
+                l
+            };
+            quote!(#[doc = #l])
+        })
+        .collect();
+    quote!(#(#lines)*)
+}
+
+/// CamelCase of a snake-case (or any) name: `hdv_spin_up` to `HdvSpinUp`.
+#[must_use]
+pub fn camel_case(name: &str) -> String {
+    let mut out = String::new();
+    for part in name.split(|c: char| !c.is_ascii_alphanumeric()) {
+        let mut cs = part.chars();
+        if let Some(c) = cs.next() {
+            out.push(c.to_ascii_uppercase());
+            out.extend(cs);
+        }
+    }
+    if out.chars().next().is_some_and(|c| c.is_ascii_digit()) {
+        out.insert(0, 'K');
+    }
+    out
+}
+
+fn sanitize(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.chars().next().is_none_or(|c| c.is_ascii_digit()) {
+        format!("s_{s}")
+    } else {
+        s
+    }
+}
+
+impl<'s> Plan<'s> {
+    fn new(spec: &'s Specialized, opts: &EmitOptions<'s>) -> Result<Plan<'s>, EmitError> {
+        let sys = &spec.system;
+        let model = sys.model.clone();
+        let counts = spec.modes.clone();
+        let mut offsets = Vec::new();
+        let mut n = 0;
+        for c in &counts {
+            offsets.push(n);
+            n += c;
+        }
+        if n == 0 {
+            return Err(EmitError::Empty {
+                model,
+                scene: spec.scene.name.clone(),
+            });
+        }
+        let field_index = |name: &str| sys.fields.iter().position(|f| f.name == name);
+        let signal_vars: Vec<[String; 2]> = (0..6u8)
+            .map(|k| {
+                [0u8, 1].map(|d| {
+                    sanitize(&signal_name(
+                        &sys.signals,
+                        &SignalRef {
+                            signal: k,
+                            derivative: d,
+                        },
+                    ))
+                })
+            })
+            .collect();
+        let mut params = Vec::new();
+        for (k, class) in spec.scene.signals.iter().enumerate() {
+            let d = match class {
+                SignalClass::Constant(None) => 0,
+                SignalClass::ConstantRate(None) => 1,
+                _ => continue,
+            };
+            params.push(Param {
+                signal: k as u8,
+                derivative: d,
+                name: signal_vars[k][d as usize].clone(),
+            });
+        }
+
+        let mut mass = Vec::new();
+        let mut groups: BTreeMap<Factors, BTreeMap<Slot, Vec<Contribution>>> = BTreeMap::new();
+        groups.entry(Vec::new()).or_default();
+        for (e, eq) in sys.equations.iter().enumerate() {
+            let Some(row) = field_index(&eq.field) else {
+                continue;
+            };
+            for (t, term) in eq.terms.iter().enumerate() {
+                let what = render_term(&eq.field, term, &sys.signals);
+                let col = match &term.coordinate {
+                    None => None,
+                    Some(c) => field_index(&c.field),
+                };
+                let slot = match &term.coordinate {
+                    None => Some(Slot::F),
+                    Some(c) => match c.order {
+                        0 => Some(Slot::K),
+                        1 => Some(Slot::G),
+                        2 => None,
+                        order => {
+                            return Err(EmitError::UnsupportedOrder { model, what, order });
+                        }
+                    },
+                };
+                for m in &term.motion.terms {
+                    let f = fold_monomial(m, &spec.scene);
+                    if f.coeff == 0.0 {
+                        continue;
+                    }
+                    let c = Contribution {
+                        e,
+                        t,
+                        row,
+                        col,
+                        coeff: f.coeff,
+                        params: f.parameters.clone(),
+                        what: what.clone(),
+                    };
+                    match slot {
+                        None => {
+                            if !(f.varying.is_empty() && f.parameters.is_empty()) {
+                                return Err(EmitError::NonConstantMass { model, term: what });
+                            }
+                            mass.push(c);
+                        }
+                        Some(s) => groups
+                            .entry(f.varying)
+                            .or_default()
+                            .entry(s)
+                            .or_default()
+                            .push(c),
+                    }
+                }
+            }
+        }
+        let mut plan = Plan {
+            spec,
+            counts,
+            offsets,
+            n,
+            mass,
+            groups: groups
+                .into_iter()
+                .map(|(varying, slots)| Group {
+                    varying,
+                    slots,
+                    parts: BTreeMap::new(),
+                })
+                .collect(),
+            params,
+            signal_vars,
+            baked: opts.baked,
+            mass_values: Vec::new(),
+            type_name: opts.type_name.clone(),
+        };
+        if let Some(b) = opts.baked {
+            plan.bake(b)?;
+        }
+        Ok(plan)
+    }
+
+    fn model(&self) -> &str {
+        &self.spec.system.model
+    }
+
+    fn term_matrix<'b>(
+        &self,
+        b: &BakedValues<'b>,
+        c: &Contribution,
+    ) -> Result<&'b TermMatrix, EmitError> {
+        b.terms
+            .iter()
+            .find(|m| m.equation == c.e && m.term == c.t)
+            .ok_or_else(|| EmitError::KernelValue {
+                model: self.model().into(),
+                what: c.what.clone(),
+                message: "no numeric matrix was supplied for this term".into(),
+            })
+    }
+
+    /// Dense row-major sum of contributions (`n x n`, or `n` for forcing).
+    fn dense(
+        &self,
+        b: &BakedValues<'_>,
+        cs: &[&Contribution],
+        vector: bool,
+    ) -> Result<Vec<f64>, EmitError> {
+        let n = self.n;
+        let cols = if vector { 1 } else { n };
+        let mut out = vec![0.0; n * cols];
+        for c in cs {
+            let m = &self.term_matrix(b, c)?.matrix;
+            let r0 = self.offsets[c.row];
+            let c0 = c.col.map_or(0, |k| self.offsets[k]);
+            let (nr, nc) = (self.counts[c.row], c.col.map_or(1, |k| self.counts[k]));
+            if m.nrows() != nr || m.ncols() != nc {
+                return Err(EmitError::KernelValue {
+                    model: self.model().into(),
+                    what: c.what.clone(),
+                    message: format!(
+                        "expected a {nr} x {nc} matrix, got {} x {}",
+                        m.nrows(),
+                        m.ncols()
+                    ),
+                });
+            }
+            for i in 0..nr {
+                for j in 0..nc {
+                    let v = m[(i, j)];
+                    if !v.is_finite() {
+                        return Err(EmitError::KernelValue {
+                            model: self.model().into(),
+                            what: c.what.clone(),
+                            message: format!("entry ({i}, {j}) is {v}"),
+                        });
+                    }
+                    out[(r0 + i) * cols + c0 + j] += c.coeff * v;
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    fn bake(&mut self, b: BakedValues<'s>) -> Result<(), EmitError> {
+        let mass: Vec<&Contribution> = self.mass.iter().collect();
+        self.mass_values = self.dense(&b, &mass, false)?;
+        if !invertible(&self.mass_values, self.n) {
+            return Err(EmitError::SingularMass {
+                model: self.model().into(),
+            });
+        }
+        let mut groups = std::mem::take(&mut self.groups);
+        for g in &mut groups {
+            for (slot, cs) in &g.slots {
+                let mut by_params: BTreeMap<Factors, Vec<&Contribution>> = BTreeMap::new();
+                for c in cs {
+                    by_params.entry(c.params.clone()).or_default().push(c);
+                }
+                let mut parts = Vec::new();
+                for (p, cs) in by_params {
+                    let v = self.dense(&b, &cs, *slot == Slot::F)?;
+                    if v.iter().any(|x| *x != 0.0) {
+                        parts.push((p, v));
+                    }
+                }
+                if !parts.is_empty() {
+                    g.parts.insert(*slot, parts);
+                }
+            }
+        }
+        self.groups = groups;
+        Ok(())
+    }
+
+    /// Whether group `g` has slot `s` (after dropping numerically zero parts).
+    fn has(&self, g: &Group, s: Slot) -> bool {
+        if self.baked.is_some() {
+            g.parts.contains_key(&s)
+        } else {
+            g.slots.get(&s).is_some_and(|c| !c.is_empty())
+        }
+    }
+
+    fn live_groups(&self) -> Vec<&Group> {
+        self.groups
+            .iter()
+            .filter(|g| [Slot::K, Slot::G, Slot::F].iter().any(|s| self.has(g, *s)))
+            .collect()
+    }
+
+    /// Stored as struct fields (true) or associated consts (false).
+    fn stored(&self) -> bool {
+        self.baked.is_none() || !self.params.is_empty()
+    }
+
+    fn suffix(&self, f: &Factors) -> String {
+        if f.is_empty() {
+            return "CONST".into();
+        }
+        f.iter()
+            .map(|(s, p)| {
+                let v = self.signal_vars[s.signal as usize][s.derivative as usize].to_uppercase();
+                if *p == 1 { v } else { format!("{v}_{p}") }
+            })
+            .collect::<Vec<_>>()
+            .join("_")
+    }
+
+    fn label(&self, f: &Factors) -> String {
+        if f.is_empty() {
+            return "1".into();
+        }
+        f.iter()
+            .map(|(s, p)| {
+                let v = signal_name(&self.spec.system.signals, s);
+                if *p == 1 { v } else { format!("{v}^{p}") }
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    /// Access to a matrix named `NAME` (const) or `name` (field).
+    fn acc(&self, name: &str) -> TokenStream {
+        if self.stored() && !(name.starts_with("MASS") && self.baked.is_some()) {
+            let id = format_ident!("{}", name.to_lowercase());
+            quote!(self.#id)
+        } else {
+            let id = format_ident!("{}", name);
+            quote!(Self::#id)
+        }
+    }
+
+    fn var(&self, s: &SignalRef) -> Ident {
+        format_ident!(
+            "{}",
+            self.signal_vars[s.signal as usize][s.derivative as usize]
+        )
+    }
+
+    /// Product expression of factors (which must be non-empty).
+    fn product(&self, f: &Factors) -> TokenStream {
+        let mut parts = Vec::new();
+        for (s, p) in f {
+            let v = self.var(s);
+            match p {
+                1 => parts.push(quote!(#v)),
+                2 => parts.push(quote!(#v * #v)),
+                3 => parts.push(quote!(#v * #v * #v)),
+                p => {
+                    let p = *p as i32;
+                    parts.push(quote!(#v.powi(#p)));
+                }
+            }
+        }
+        let mut it = parts.into_iter();
+        let first = it.next().unwrap_or_else(|| quote!(1.0));
+        it.fold(first, |acc, p| quote!(#acc * #p))
+    }
+
+    /// Motion bindings for the given groups, and the coefficient expression
+    /// of each (`None` for the constant group).
+    fn motion_prelude(&self, groups: &[&Group]) -> (TokenStream, Vec<Option<TokenStream>>, bool) {
+        let mut used: BTreeSet<(u8, u8)> = BTreeSet::new();
+        for g in groups {
+            for (s, _) in &g.varying {
+                used.insert((s.signal, s.derivative));
+            }
+        }
+        if used.is_empty() {
+            return (quote!(), groups.iter().map(|_| None).collect(), false);
+        }
+        let mut binds = vec![quote!(let motion = self.motion.at(t);)];
+        for (s, d) in &used {
+            let v = format_ident!("{}", self.signal_vars[*s as usize][*d as usize]);
+            let (si, di) = (usize_lit(*s as usize), usize_lit(*d as usize));
+            binds.push(quote!(let #v = motion.values[#si][#di];));
+        }
+        let mut coeffs = Vec::new();
+        for g in groups {
+            if g.varying.is_empty() {
+                coeffs.push(None);
+            } else if g.varying.len() == 1 && g.varying[0].1 == 1 {
+                let v = self.var(&g.varying[0].0);
+                coeffs.push(Some(quote!(#v)));
+            } else {
+                let id = format_ident!("c_{}", self.suffix(&g.varying).to_lowercase());
+                let e = self.product(&g.varying);
+                binds.push(quote!(let #id = #e;));
+                coeffs.push(Some(quote!(#id)));
+            }
+        }
+        (quote!(#(#binds)*), coeffs, true)
+    }
+
+    fn time_invariant(&self) -> bool {
+        self.live_groups().iter().all(|g| g.varying.is_empty())
+    }
+}
+
+fn invertible(m: &[f64], n: usize) -> bool {
+    let mut a = m.to_vec();
+    let scale = a.iter().fold(0.0f64, |s, x| s.max(x.abs()));
+    if !(scale > 0.0 && scale.is_finite()) {
+        return false;
+    }
+    for k in 0..n {
+        let p = (k..n)
+            .max_by(|x, y| a[x * n + k].abs().total_cmp(&a[y * n + k].abs()))
+            .unwrap_or(k);
+        if a[p * n + k].abs() <= scale * 1e-14 {
+            return false;
+        }
+        for c in 0..n {
+            a.swap(k * n + c, p * n + c);
+        }
+        for r in k + 1..n {
+            let f = a[r * n + k] / a[k * n + k];
+            for c in k..n {
+                a[r * n + c] -= f * a[k * n + c];
+            }
+        }
+    }
+    true
+}
+
+fn rows_tokens(v: &[f64], rows: usize, cols: usize) -> TokenStream {
+    let rs: Vec<TokenStream> = (0..rows)
+        .map(|r| {
+            let xs: Vec<TokenStream> = (0..cols).map(|c| lit(v[r * cols + c])).collect();
+            quote!([#(#xs),*])
+        })
+        .collect();
+    quote!([#(#rs),*])
+}
+
+fn matrix_const(v: &[f64], rows: usize, cols: usize) -> TokenStream {
+    let t = rows_tokens(v, rows, cols);
+    quote!(::kanegen_runtime::kernels::rows(#t))
+}
+
+fn vector_const(v: &[f64]) -> TokenStream {
+    let xs: Vec<TokenStream> = v.iter().map(|x| lit(*x)).collect();
+    quote!(::kanegen_runtime::kernels::vector([#(#xs),*]))
+}
+
+fn smatrix(r: usize, c: usize) -> TokenStream {
+    let (r, c) = (usize_lit(r), usize_lit(c));
+    quote!(::kanegen_runtime::nalgebra::SMatrix<f64, #r, #c>)
+}
+
+fn svector(r: usize) -> TokenStream {
+    let r = usize_lit(r);
+    quote!(::kanegen_runtime::nalgebra::SVector<f64, #r>)
+}
+
+/// Emit one kernel type for a specialized system.
+///
+/// # Errors
+/// See [`EmitError`].
+pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<EmittedKernel, EmitError> {
+    let plan = Plan::new(spec, opts)?;
+    let ty = ident(&plan.type_name, "the kernel's type name")?;
+    for p in &plan.params {
+        ident(&p.name, "a signal name")?;
+    }
+    let n = plan.n;
+    let nn = 2 * n;
+    let (n_l, nn_l) = (usize_lit(n), usize_lit(nn));
+    let mat_nn = smatrix(n, n);
+    let mat_rows = smatrix(n, nn);
+    let vec_n = svector(n);
+    let vec_nn = svector(nn);
+    let sq_nn = smatrix(nn, nn);
+    let groups = plan.live_groups();
+    let ti = plan.time_invariant();
+    let stored = plan.stored();
+    let sys = &spec.system;
+
+    // ---- constants and stored fields -------------------------------------
+    let mut consts = Vec::new();
+    let mut fields = Vec::new(); // (ident, type, doc)
+    let mut ctor = Vec::new(); // statements of new()
+    let mut field_inits = Vec::new();
+
+    let mass_doc = format!(
+        "The mass matrix `M` ({n} x {n}), from:\n{}",
+        plan.mass
+            .iter()
+            .map(|c| format!("- `{}`", c.what))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    if let Some(_b) = plan.baked {
+        let m = matrix_const(&plan.mass_values, n, n);
+        let d = doc(&mass_doc);
+        consts.push(quote! {
+            #d
+            pub const MASS: #mat_nn = #m;
+            /// `M^-1`, computed at compile time.
+            const MASS_INV: #mat_nn = ::kanegen_runtime::kernels::inverse(&Self::MASS);
+        });
+    } else {
+        fields.push((format_ident!("mass"), mat_nn.clone(), mass_doc.clone()));
+    }
+
+    // Physical matrices of each group.
+    let group_label = |g: &Group| plan.label(&g.varying);
+    for g in &groups {
+        let sfx = plan.suffix(&g.varying);
+        for slot in [Slot::K, Slot::G, Slot::F] {
+            if !plan.has(g, slot) {
+                continue;
+            }
+            let ty_m = if slot == Slot::F {
+                vec_n.clone()
+            } else {
+                mat_nn.clone()
+            };
+            let what = match slot {
+                Slot::K => "stiffness `K`",
+                Slot::G => "velocity coupling `G`",
+                Slot::F => "forcing `F`",
+            };
+            let terms: Vec<String> = g.slots[&slot]
+                .iter()
+                .map(|c| {
+                    let p = if c.params.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" (times {})", plan.label(&c.params))
+                    };
+                    format!("- `{}`{p}", c.what)
+                })
+                .collect();
+            let text = format!(
+                "Part of the {what} multiplied by `{}`, from:\n{}",
+                group_label(g),
+                terms.join("\n")
+            );
+            let name = format!("{}_{sfx}", slot.prefix());
+            match (&plan.baked, stored) {
+                (Some(_), false) => {
+                    let (_, v) = &g.parts[&slot][0];
+                    let value = if slot == Slot::F {
+                        vector_const(v)
+                    } else {
+                        matrix_const(v, n, n)
+                    };
+                    let id = format_ident!("{name}");
+                    let d = doc(&text);
+                    consts.push(quote!(#d const #id: #ty_m = #value;));
+                }
+                (Some(_), true) => {
+                    // One literal per parameter monomial, combined in new().
+                    let mut sum = Vec::new();
+                    for (k, (p, v)) in g.parts[&slot].iter().enumerate() {
+                        let value = if slot == Slot::F {
+                            vector_const(v)
+                        } else {
+                            matrix_const(v, n, n)
+                        };
+                        let id = format_ident!("{name}_P{k}");
+                        let d = doc(&format!("`{name}` part multiplied by `{}`.", plan.label(p)));
+                        consts.push(quote!(#d const #id: #ty_m = #value;));
+                        if p.is_empty() {
+                            sum.push(quote!(Self::#id));
+                        } else {
+                            let e = plan.product(p);
+                            sum.push(quote!(Self::#id * (#e)));
+                        }
+                    }
+                    let lid = format_ident!("{}", name.to_lowercase());
+                    let mut it = sum.into_iter();
+                    let first = it.next().unwrap_or_default();
+                    let e = it.fold(first, |a, b| quote!(#a + #b));
+                    ctor.push(quote!(let #lid: #ty_m = #e;));
+                    fields.push((lid.clone(), ty_m.clone(), text));
+                    field_inits.push(quote!(#lid));
+                }
+                (None, _) => {
+                    let lid = format_ident!("{}", name.to_lowercase());
+                    fields.push((lid.clone(), ty_m.clone(), text));
+                    field_inits.push(quote!(#lid));
+                }
+            }
+        }
+    }
+    // Pre-multiplied rows of each group.
+    let minv = if plan.baked.is_some() {
+        quote!(&Self::MASS_INV)
+    } else {
+        quote!(&mass_inv)
+    };
+    let mut premult = Vec::new();
+    for g in &groups {
+        let sfx = plan.suffix(&g.varying);
+        let lbl = group_label(g);
+        let opt = |slot: Slot| {
+            if plan.has(g, slot) {
+                let a = plan.acc(&format!("{}_{sfx}", slot.prefix()));
+                let a = if stored {
+                    let id =
+                        format_ident!("{}_{}", slot.prefix().to_lowercase(), sfx.to_lowercase());
+                    quote!(#id)
+                } else {
+                    a
+                };
+                quote!(::core::option::Option::Some(&#a))
+            } else {
+                quote!(::core::option::Option::None)
+            }
+        };
+        if plan.has(g, Slot::K) || plan.has(g, Slot::G) {
+            let (k, gg) = (opt(Slot::K), opt(Slot::G));
+            let text = format!(
+                "`-M^-1 [K G]` of the part multiplied by `{lbl}` (lower rows of the first-order matrix)."
+            );
+            let e = quote!(::kanegen_runtime::kernels::first_order_rows(#minv, #k, #gg));
+            if stored {
+                let id = format_ident!("a_{}", sfx.to_lowercase());
+                premult.push(quote!(let #id: #mat_rows = #e;));
+                fields.push((id.clone(), mat_rows.clone(), text));
+                field_inits.push(quote!(#id));
+            } else {
+                let id = format_ident!("A_{sfx}");
+                let d = doc(&text);
+                consts.push(quote!(#d const #id: #mat_rows = #e;));
+            }
+        }
+        if plan.has(g, Slot::F) {
+            let text = format!("`M^-1 F` of the part multiplied by `{lbl}`.");
+            if stored {
+                let id = format_ident!("b_{}", sfx.to_lowercase());
+                let f = format_ident!("f_{}", sfx.to_lowercase());
+                premult.push(quote!(let #id: #vec_n = ::kanegen_runtime::kernels::premultiplied(#minv, &#f);));
+                fields.push((id.clone(), vec_n.clone(), text));
+                field_inits.push(quote!(#id));
+            } else {
+                let id = format_ident!("B_{sfx}");
+                let f = format_ident!("F_{sfx}");
+                let d = doc(&text);
+                consts.push(quote!(#d const #id: #vec_n = ::kanegen_runtime::kernels::premultiplied(&Self::MASS_INV, &Self::#f);));
+            }
+        }
+    }
+    let const_group = groups.iter().find(|g| g.varying.is_empty()).copied();
+    let has_a_const = const_group.is_some_and(|g| plan.has(g, Slot::K) || plan.has(g, Slot::G));
+    let has_b_const = const_group.is_some_and(|g| plan.has(g, Slot::F));
+    if ti && !stored {
+        let a = if has_a_const {
+            quote!(::kanegen_runtime::kernels::first_order_system(
+                &Self::A_CONST
+            ))
+        } else {
+            quote!(::kanegen_runtime::kernels::zeros())
+        };
+        let b = if has_b_const {
+            quote!(::kanegen_runtime::kernels::first_order_offset(
+                &Self::B_CONST
+            ))
+        } else {
+            quote!(::kanegen_runtime::kernels::zeros())
+        };
+        consts.push(quote! {
+            /// The constant system matrix `A` of `y' = A y + b` (this scene's motion is constant).
+            pub const SYSTEM_MATRIX: #sq_nn = #a;
+            /// The constant offset `b` of `y' = A y + b`.
+            pub const SYSTEM_OFFSET: #vec_nn = #b;
+        });
+    }
+
+    // ---- outputs ------------------------------------------------------------
+    let field_index = |name: &str| sys.fields.iter().position(|f| f.name == name);
+    let mut out_exprs = Vec::new();
+    let mut out_reads_state = false;
+    let mut out_ctor = Vec::new();
+    for (o, output) in sys.outputs.iter().enumerate() {
+        let mut parts = Vec::new();
+        for (t, term) in output.terms.iter().enumerate() {
+            let mut slices = Vec::new();
+            for c in &term.coordinates {
+                if c.order > 1 {
+                    return Err(EmitError::UnsupportedOrder {
+                        model: sys.model.clone(),
+                        what: format!("output {}", output.name),
+                        order: c.order,
+                    });
+                }
+                let k = field_index(&c.field).ok_or_else(|| EmitError::KernelValue {
+                    model: sys.model.clone(),
+                    what: format!("output {}", output.name),
+                    message: format!("unknown field `{}`", c.field),
+                })?;
+                let off = usize_lit(c.order as usize * n + plan.offsets[k]);
+                let len = usize_lit(plan.counts[k]);
+                slices.push((quote!(y.fixed_rows::<#len>(#off)), plan.counts[k]));
+            }
+            let name = format!("OUT_{o}_{t}");
+            let ty_o = match slices.len() {
+                0 => quote!(f64),
+                1 => svector(slices[0].1),
+                2 => smatrix(slices[0].1, slices[1].1),
+                k => {
+                    return Err(EmitError::UnsupportedOrder {
+                        model: sys.model.clone(),
+                        what: format!("output {} with {k} coordinates", output.name),
+                        order: 0,
+                    });
+                }
+            };
+            let acc = if plan.baked.is_some() {
+                let id = format_ident!("{name}");
+                let m = plan
+                    .baked
+                    .and_then(|b| b.outputs.iter().find(|m| m.output == o && m.term == t))
+                    .ok_or_else(|| EmitError::KernelValue {
+                        model: sys.model.clone(),
+                        what: format!("output {}", output.name),
+                        message: "no numeric matrix was supplied for this output term".into(),
+                    })?;
+                let mv = &m.matrix;
+                let vals: Vec<f64> = (0..mv.nrows())
+                    .flat_map(|i| (0..mv.ncols()).map(move |j| mv[(i, j)]))
+                    .collect();
+                if vals.iter().any(|v| !v.is_finite()) {
+                    return Err(EmitError::KernelValue {
+                        model: sys.model.clone(),
+                        what: format!("output {}", output.name),
+                        message: "a kernel value is not finite".into(),
+                    });
+                }
+                let value = match slices.len() {
+                    0 => lit(vals[0]),
+                    1 => vector_const(&vals),
+                    _ => matrix_const(&vals, mv.nrows(), mv.ncols()),
+                };
+                let d = doc(&format!(
+                    "Output `{}`, term `{}`.",
+                    output.name,
+                    crate::specialize::render_kernel(&term.kernel)
+                ));
+                consts.push(quote!(#d const #id: #ty_o = #value;));
+                quote!(Self::#id)
+            } else {
+                let id = format_ident!("{}", name.to_lowercase());
+                let (oi, ti_) = (usize_lit(o), usize_lit(t));
+                let stmt = if slices.is_empty() {
+                    quote!((#oi, #ti_) => { #id += om.matrix[(0, 0)]; })
+                } else {
+                    quote!((#oi, #ti_) => { ::kanegen_runtime::kernels::add_block(&mut #id, 0, 0, 1.0, &om.matrix); })
+                };
+                out_ctor.push((id.clone(), ty_o.clone(), stmt, slices.is_empty()));
+                fields.push((
+                    id.clone(),
+                    ty_o,
+                    format!("Output `{}`, term {t}.", output.name),
+                ));
+                field_inits.push(quote!(#id));
+                quote!(self.#id)
+            };
+            out_reads_state |= !slices.is_empty();
+            let e = match slices.as_slice() {
+                [] => acc,
+                [(a, _)] => quote!(#acc.dot(&#a)),
+                [(a, _), (b, _)] => quote!(#a.dot(&(#acc * #b))),
+                _ => unreachable!(),
+            };
+            parts.push(e);
+        }
+        let oi = usize_lit(o);
+        let e = if parts.is_empty() {
+            quote!(0.0)
+        } else {
+            let mut it = parts.into_iter();
+            let first = it.next().unwrap_or_default();
+            it.fold(first, |a, b| quote!(#a + #b))
+        };
+        out_exprs.push(quote!(out[#oi] = #e;));
+    }
+
+    // ---- rhs, jacobian, physical matrices -----------------------------------
+    let (prelude, coeffs, uses_t) = plan.motion_prelude(&groups);
+    let t_arg = if uses_t { quote!(t) } else { quote!(_t) };
+    let mut rhs = Vec::new();
+    let init_b = if has_b_const {
+        plan.acc("B_CONST")
+    } else {
+        quote!(<#vec_n>::zeros())
+    };
+    let skip_const_a = !has_b_const && has_a_const;
+    if skip_const_a {
+        let a = plan.acc("A_CONST");
+        rhs.push(quote!(let mut qdd: #vec_n = #a * y;));
+    } else {
+        rhs.push(quote!(let mut qdd: #vec_n = #init_b;));
+    }
+    let mut jac = Vec::new();
+    for (g, c) in groups.iter().zip(&coeffs) {
+        let sfx = plan.suffix(&g.varying);
+        let has_a = plan.has(g, Slot::K) || plan.has(g, Slot::G);
+        let a = plan.acc(&format!("A_{sfx}"));
+        let b = plan.acc(&format!("B_{sfx}"));
+        match c {
+            None => {
+                if has_a {
+                    if !skip_const_a {
+                        rhs.push(quote!(qdd.gemv(1.0, &#a, y, 1.0);));
+                    }
+                    jac.push(quote!(lower += &#a;));
+                }
+            }
+            Some(c) => {
+                if has_a {
+                    rhs.push(quote!(qdd.gemv(#c, &#a, y, 1.0);));
+                    jac.push(quote!(lower.zip_apply(&#a, |l, a| {
+                        *l += #c * a;
+                    });));
+                }
+                if plan.has(g, Slot::F) {
+                    rhs.push(quote!(qdd.axpy(#c, &#b, 1.0);));
+                }
+            }
+        }
+    }
+    let lower_decl = if jac.is_empty() {
+        quote!()
+    } else {
+        quote!(let mut lower = jac.fixed_view_mut::<#n_l, #nn_l>(#n_l, 0);)
+    };
+    if rhs.len() == 1 {
+        // Nothing accumulates: bind immutably.
+        rhs[0] = if skip_const_a {
+            let a = plan.acc("A_CONST");
+            quote!(let qdd: #vec_n = #a * y;)
+        } else {
+            quote!(let qdd: #vec_n = #init_b;)
+        };
+    }
+    let a_groups: Vec<&Group> = groups
+        .iter()
+        .copied()
+        .filter(|g| plan.has(g, Slot::K) || plan.has(g, Slot::G))
+        .collect();
+    let (jac_prelude, _, jac_uses_t) = plan.motion_prelude(&a_groups);
+    let jac_t_arg = if jac_uses_t { quote!(t) } else { quote!(_t) };
+    let jac_body = if ti && !stored {
+        quote!(jac.copy_from(&Self::SYSTEM_MATRIX);)
+    } else {
+        quote! {
+            #jac_prelude
+            jac.fill(0.0);
+            jac.fixed_view_mut::<#n_l, #n_l>(0, #n_l).fill_with_identity();
+            #lower_decl
+            #(#jac)*
+        }
+    };
+
+    // stiffness_at / gyroscopic_at / forcing_at
+    let physical = |slot: Slot, ty_m: &TokenStream| -> TokenStream {
+        let gs: Vec<&Group> = groups
+            .iter()
+            .copied()
+            .filter(|g| plan.has(g, slot))
+            .collect();
+        let (pre, cs, uses) = plan.motion_prelude(&gs);
+        let targ = if uses { quote!(t) } else { quote!(_t) };
+        let mut init = quote!(<#ty_m>::zeros());
+        let mut adds = Vec::new();
+        for (g, c) in gs.iter().zip(&cs) {
+            let m = plan.acc(&format!("{}_{}", slot.prefix(), plan.suffix(&g.varying)));
+            match c {
+                None => init = m,
+                Some(c) => adds.push(quote!(out.zip_apply(&#m, |o, v| {
+                    *o += #c * v;
+                });)),
+            }
+        }
+        let body = if adds.is_empty() {
+            quote!(#init)
+        } else {
+            quote! {
+                #pre
+                let mut out: #ty_m = #init;
+                #(#adds)*
+                out
+            }
+        };
+        quote!((#targ) { #body })
+    };
+    let gyro = physical(Slot::G, &mat_nn);
+    let forcing = physical(Slot::F, &vec_n);
+    let (stiff_args, stiff_body) = split_fn(physical(Slot::K, &mat_nn));
+    let (gyro_args, gyro_body) = split_fn(gyro);
+    let (forc_args, forc_body) = split_fn(forcing);
+
+    // ---- constructor ----------------------------------------------------------
+    let param_args: Vec<TokenStream> = plan
+        .params
+        .iter()
+        .map(|p| {
+            let used = plan.groups.iter().any(|g| {
+                g.slots.values().flatten().any(|c| {
+                    c.params
+                        .iter()
+                        .any(|(s, _)| s.signal == p.signal && s.derivative == p.derivative)
+                })
+            });
+            let id = if used {
+                format_ident!("{}", p.name)
+            } else {
+                format_ident!("_{}", p.name)
+            };
+            quote!(#id: f64)
+        })
+        .collect();
+    let param_docs: String = plan
+        .params
+        .iter()
+        .map(|p| {
+            let what = if p.derivative == 0 {
+                "constant value"
+            } else {
+                "constant rate"
+            };
+            format!("\n- `{}`: the {what} of the signal.", p.name)
+        })
+        .collect();
+    let struct_fields: Vec<TokenStream> = fields
+        .iter()
+        .map(|(id, ty, text)| {
+            let d = doc(text);
+            quote!(#d #id: #ty,)
+        })
+        .collect();
+    let new_fn = if plan.baked.is_some() && !stored {
+        quote! {
+            /// A kernel driven by `motion`.
+            #[must_use]
+            pub const fn new(motion: M) -> Self {
+                Self { motion }
+            }
+        }
+    } else if plan.baked.is_some() {
+        let d = doc(&format!(
+            "A kernel driven by `motion`, with this scene's run-time constant signals:{param_docs}"
+        ));
+        quote! {
+            #d
+            #[must_use]
+            pub fn new(motion: M, #(#param_args),*) -> Self {
+                #(#ctor)*
+                #(#premult)*
+                Self { motion, #(#field_inits),* }
+            }
+        }
+    } else {
+        // Run-time beam properties: assemble through the runtime.
+        let ir = ir_tokens(sys);
+        let modes: Vec<TokenStream> = sys
+            .fields
+            .iter()
+            .zip(&plan.counts)
+            .map(|(f, c)| {
+                let name = &f.name;
+                let c = usize_lit(*c);
+                quote!((#name, #c))
+            })
+            .collect();
+        let mut decls = vec![quote!(let mut mass: #mat_nn = <#mat_nn>::zeros();)];
+        let mut arms: BTreeMap<(usize, usize), Vec<TokenStream>> = BTreeMap::new();
+        for c in &plan.mass {
+            let (r, col) = (
+                usize_lit(plan.offsets[c.row]),
+                usize_lit(c.col.map_or(0, |k| plan.offsets[k])),
+            );
+            let coeff = lit(c.coeff);
+            arms.entry((c.e, c.t))
+                .or_default()
+                .push(quote!(::kanegen_runtime::kernels::add_block(&mut mass, #r, #col, #coeff, &tm.matrix);));
+        }
+        for g in &groups {
+            let sfx = plan.suffix(&g.varying).to_lowercase();
+            for slot in [Slot::K, Slot::G, Slot::F] {
+                let Some(cs) = g.slots.get(&slot) else {
+                    continue;
+                };
+                if cs.is_empty() {
+                    continue;
+                }
+                let id = format_ident!("{}_{sfx}", slot.prefix().to_lowercase());
+                let ty_m = if slot == Slot::F {
+                    vec_n.clone()
+                } else {
+                    mat_nn.clone()
+                };
+                decls.push(quote!(let mut #id: #ty_m = <#ty_m>::zeros();));
+                for c in cs {
+                    let (r, col) = (
+                        usize_lit(plan.offsets[c.row]),
+                        usize_lit(c.col.map_or(0, |k| plan.offsets[k])),
+                    );
+                    let coeff = coeff_expr(&plan, c.coeff, &c.params);
+                    arms.entry((c.e, c.t))
+                        .or_default()
+                        .push(quote!(::kanegen_runtime::kernels::add_block(&mut #id, #r, #col, #coeff, &tm.matrix);));
+                }
+            }
+        }
+        let arms: Vec<TokenStream> = arms
+            .into_iter()
+            .map(|((e, t), stmts)| {
+                let (e, t) = (usize_lit(e), usize_lit(t));
+                quote!((#e, #t) => { #(#stmts)* })
+            })
+            .collect();
+        let out_decls: Vec<TokenStream> = out_ctor
+            .iter()
+            .map(|(id, ty, _, scalar)| {
+                if *scalar {
+                    quote!(let mut #id: f64 = 0.0;)
+                } else {
+                    quote!(let mut #id: #ty = <#ty>::zeros();)
+                }
+            })
+            .collect();
+        let out_arms: Vec<&TokenStream> = out_ctor.iter().map(|(_, _, s, _)| s).collect();
+        let out_loop = if out_arms.is_empty() {
+            quote!()
+        } else {
+            quote! {
+                for om in &::kanegen_runtime::generic::output_matrices(&system, &params)? {
+                    match (om.output, om.term) {
+                        #(#out_arms)*
+                        _ => {}
+                    }
+                }
+            }
+        };
+        let d = doc(&format!(
+            "A kernel driven by `motion`, with the beam's constants (`{}`) given at run \
+             time; every kernel is assembled here, once, by the runtime's quadrature.{}",
+            sys.constants.join("`, `"),
+            if param_docs.is_empty() {
+                String::new()
+            } else {
+                format!("\n\nRun-time constant signals:{param_docs}")
+            }
+        ));
+        quote! {
+            #d
+            ///
+            /// # Errors
+            /// Missing constants, kernels that cannot be evaluated, a singular mass matrix.
+            pub fn new(
+                motion: M,
+                constants: &[(&str, f64)],
+                #(#param_args),*
+            ) -> ::core::result::Result<Self, ::kanegen_runtime::kernels::KernelError> {
+                let system = Self::derived_system();
+                let params = ::kanegen_runtime::generic::Parameters {
+                    constants: constants.iter().map(|(k, v)| ((*k).to_string(), *v)).collect(),
+                    mode_counts: [#(#modes),*].iter().map(|(k, v)| ((*k).to_string(), *v)).collect(),
+                    ..::core::default::Default::default()
+                };
+                #(#decls)*
+                for tm in &::kanegen_runtime::generic::term_matrices(&system, &params)? {
+                    match (tm.equation, tm.term) {
+                        #(#arms)*
+                        _ => {}
+                    }
+                }
+                #(#out_decls)*
+                #out_loop
+                let mass_inv = mass
+                    .try_inverse()
+                    .ok_or(::kanegen_runtime::kernels::KernelError::SingularMass)?;
+                #(#premult)*
+                ::core::result::Result::Ok(Self { motion, mass, #(#field_inits),* })
+            }
+
+            /// The specialized term table this kernel assembles at construction.
+            #[must_use]
+            pub fn derived_system() -> ::kanegen_runtime::ir::DerivedSystem {
+                #ir
+            }
+        }
+    };
+
+    // ---- docs -------------------------------------------------------------------
+    let coords: Vec<TokenStream> = sys
+        .fields
+        .iter()
+        .zip(plan.offsets.iter().zip(&plan.counts))
+        .map(|(f, (o, c))| {
+            let name = &f.name;
+            let (o, c) = (usize_lit(*o), usize_lit(*c));
+            quote!((#name, #o, #c))
+        })
+        .collect();
+    let n_fields = usize_lit(sys.fields.len());
+    let out_names: Vec<&str> = sys.outputs.iter().map(|o| o.name.as_str()).collect();
+    let n_out = usize_lit(out_names.len());
+    let varying: Vec<String> = {
+        let mut v = BTreeSet::new();
+        for g in &groups {
+            for (s, _) in &g.varying {
+                v.insert(signal_name(&sys.signals, s));
+            }
+        }
+        v.into_iter().collect()
+    };
+    let summary = KernelSummary {
+        type_name: plan.type_name.clone(),
+        scene: spec.scene.name.clone(),
+        state_dim: nn,
+        fields: sys
+            .fields
+            .iter()
+            .map(|f| f.name.clone())
+            .zip(plan.counts.iter().copied())
+            .collect(),
+        time_invariant: ti,
+        varying: varying.clone(),
+        parameters: plan.params.iter().map(|p| p.name.clone()).collect(),
+        groups: groups.iter().map(|g| plan.label(&g.varying)).collect(),
+        outputs: out_names.iter().map(|s| (*s).to_string()).collect(),
+        baked: plan.baked.is_some(),
+    };
+    let dropped_fields: Vec<String> = spec
+        .dropped
+        .iter()
+        .filter(|d| d.kind == crate::specialize::DroppedKind::Field)
+        .map(|d| format!("- {}: {}", d.what, d.why))
+        .collect();
+    let n_dropped_terms = spec
+        .dropped
+        .iter()
+        .filter(|d| d.kind != crate::specialize::DroppedKind::Field)
+        .count();
+    let struct_doc = format!(
+        "Model `{}`, scene `{}`: {}.\n\nState `y = [q; qdot]`, {nn} entries; coordinates: {}.\n\n\
+         {}\n\nMotion read at run time: {}.{}{}",
+        sys.model,
+        spec.scene.name,
+        spec.scene.describe(),
+        summary
+            .fields
+            .iter()
+            .zip(&plan.offsets)
+            .map(|((f, c), o)| format!("`{f}` (`q[{o}..{}]`)", o + c))
+            .collect::<Vec<_>>()
+            .join(", "),
+        if ti {
+            "The motion is constant: the system is linear time-invariant.".to_string()
+        } else {
+            format!(
+                "Motion groups: {}.",
+                summary
+                    .groups
+                    .iter()
+                    .map(|g| format!("`{g}`"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        },
+        if varying.is_empty() {
+            "none".to_string()
+        } else {
+            varying
+                .iter()
+                .map(|v| format!("`{v}`"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        },
+        if dropped_fields.is_empty() {
+            String::new()
+        } else {
+            format!("\n\nDropped fields:\n{}", dropped_fields.join("\n"))
+        },
+        if n_dropped_terms == 0 {
+            String::new()
+        } else {
+            format!(
+                "\n\n{n_dropped_terms} terms, monomials or outputs were dropped as well (see the audit)."
+            )
+        },
+    );
+    let sdoc = doc(&struct_doc);
+    let ti_fn = if ti {
+        quote!(
+            fn is_time_invariant(&self) -> bool {
+                true
+            }
+        )
+    } else {
+        quote!()
+    };
+    let system_fns = if ti {
+        if stored {
+            let a = if has_a_const {
+                let a = plan.acc("A_CONST");
+                quote!(::kanegen_runtime::kernels::first_order_system(&#a))
+            } else {
+                quote!(::kanegen_runtime::kernels::zeros())
+            };
+            let b = if has_b_const {
+                let b = plan.acc("B_CONST");
+                quote!(::kanegen_runtime::kernels::first_order_offset(&#b))
+            } else {
+                quote!(::kanegen_runtime::kernels::zeros())
+            };
+            quote! {
+                /// The constant system matrix `A` of `y' = A y + b`.
+                #[must_use]
+                pub fn system_matrix(&self) -> #sq_nn { #a }
+                /// The constant offset `b` of `y' = A y + b`.
+                #[must_use]
+                pub fn system_offset(&self) -> #vec_nn { #b }
+            }
+        } else {
+            quote! {
+                /// The constant system matrix `A` of `y' = A y + b`.
+                #[must_use]
+                pub fn system_matrix(&self) -> #sq_nn { Self::SYSTEM_MATRIX }
+                /// The constant offset `b` of `y' = A y + b`.
+                #[must_use]
+                pub fn system_offset(&self) -> #vec_nn { Self::SYSTEM_OFFSET }
+            }
+        }
+    } else {
+        quote!()
+    };
+    let out_y = if out_reads_state {
+        quote!(y)
+    } else {
+        quote!(_y)
+    };
+    let out_o = if out_exprs.is_empty() {
+        quote!(_out)
+    } else {
+        quote!(out)
+    };
+    let mass_acc = plan.acc("MASS");
+    let derive = quote!(#[derive(Clone, Debug)]);
+    let allow = quote!(#[allow(clippy::approx_constant, clippy::excessive_precision, clippy::unreadable_literal, clippy::too_many_arguments, clippy::similar_names, clippy::too_many_lines, clippy::doc_markdown)]);
+    let tokens = quote! {
+        #sdoc
+        #derive
+        #allow
+        pub struct #ty<M> {
+            /// The prescribed motion.
+            motion: M,
+            #(#struct_fields)*
+        }
+
+        #allow
+        impl<M: ::kanegen_runtime::motion::MotionSource> #ty<M> {
+            /// State dimension `N` (twice the number of coordinates).
+            pub const STATE_DIM: usize = #nn_l;
+            /// The kept fields: `(name, offset in q, mode count)`.
+            pub const COORDINATES: [(&'static str, usize, usize); #n_fields] = [#(#coords),*];
+            /// Output names, in the order `outputs_inplace` writes them.
+            pub const OUTPUT_NAMES: [&'static str; #n_out] = [#(#out_names),*];
+            #(#consts)*
+
+            #new_fn
+
+            /// The prescribed motion.
+            pub fn motion(&self) -> &M {
+                &self.motion
+            }
+
+            /// The constant mass matrix `M`.
+            #[must_use]
+            pub fn mass_matrix(&self) -> #mat_nn {
+                #mass_acc
+            }
+
+            /// The stiffness `K(t)` (elastic plus motion-dependent).
+            #[must_use]
+            pub fn stiffness_at(&self, #stiff_args: f64) -> #mat_nn #stiff_body
+
+            /// The velocity coupling `G(t)` (gyroscopic plus damping).
+            #[must_use]
+            pub fn gyroscopic_at(&self, #gyro_args: f64) -> #mat_nn #gyro_body
+
+            /// The forcing `F(t)`.
+            #[must_use]
+            pub fn forcing_at(&self, #forc_args: f64) -> #vec_n #forc_body
+
+            #system_fns
+        }
+
+        #allow
+        impl<M: ::kanegen_runtime::motion::MotionSource> ::kanegen_runtime::system::FirstOrderSystem for #ty<M> {
+            type Dim = ::kanegen_runtime::nalgebra::Const<#nn_l>;
+
+            fn dim(&self) -> Self::Dim {
+                ::kanegen_runtime::nalgebra::Const
+            }
+
+            fn rhs_inplace(&self, #t_arg: f64, y: &#vec_nn, dy: &mut #vec_nn) {
+                #prelude
+                #(#rhs)*
+                dy.fixed_rows_mut::<#n_l>(0).copy_from(&y.fixed_rows::<#n_l>(#n_l));
+                dy.fixed_rows_mut::<#n_l>(#n_l).copy_from(&qdd);
+            }
+
+            fn jacobian_inplace(&self, #jac_t_arg: f64, jac: &mut #sq_nn) {
+                #jac_body
+            }
+
+            #ti_fn
+        }
+
+        #allow
+        impl<M: ::kanegen_runtime::motion::MotionSource> ::kanegen_runtime::system::Outputs for #ty<M> {
+            type OutDim = ::kanegen_runtime::nalgebra::Const<#nn_l>;
+
+            fn output_names(&self) -> &[&'static str] {
+                &Self::OUTPUT_NAMES
+            }
+
+            fn outputs_inplace(&self, #out_y: &#vec_nn, #out_o: &mut [f64]) {
+                #(#out_exprs)*
+            }
+        }
+    };
+    Ok(EmittedKernel { tokens, summary })
+}
+
+/// `(args) { body }` split into the argument name and the body block.
+fn split_fn(ts: TokenStream) -> (TokenStream, TokenStream) {
+    let mut it = ts.into_iter();
+    let args = match it.next() {
+        Some(proc_macro2::TokenTree::Group(g)) => g.stream(),
+        _ => quote!(_t),
+    };
+    let body: TokenStream = it.collect();
+    (args, body)
+}
+
+fn coeff_expr(plan: &Plan<'_>, coeff: f64, params: &Factors) -> TokenStream {
+    if params.is_empty() {
+        return lit(coeff);
+    }
+    let p = plan.product(params);
+    if coeff == 1.0 {
+        p
+    } else if coeff == -1.0 {
+        quote!(-(#p))
+    } else {
+        let c = lit(coeff);
+        quote!(#c * #p)
+    }
+}
+
+// ---- IR as Rust expressions (kernels assembled at run time) ------------------
+
+fn s(x: &str) -> TokenStream {
+    quote!(::std::string::String::from(#x))
+}
+
+fn rational(r: Rational) -> TokenStream {
+    let (n, d) = (r.num, r.den);
+    quote!(::kanegen_runtime::ir::Rational { num: #n, den: #d })
+}
+
+fn weight(w: &WeightPoly) -> TokenStream {
+    let terms = w.terms.iter().map(|m: &WeightMonomial| {
+        let c = rational(m.coeff);
+        let x = m.x_power;
+        let cs = m.constants.iter().map(|(n, p)| {
+            let n = s(n);
+            quote!((#n, #p))
+        });
+        quote!(::kanegen_runtime::ir::WeightMonomial { coeff: #c, x_power: #x, constants: vec![#(#cs),*] })
+    });
+    quote!(::kanegen_runtime::ir::WeightPoly {
+        terms: vec![#(#terms),*]
+    })
+}
+
+fn integrand(i: &Integrand) -> TokenStream {
+    let w = weight(&i.weight);
+    let modes = i.modes.iter().map(|m: &ModeFactor| {
+        let f = s(&m.field);
+        let idx = match m.index {
+            Index::I => quote!(::kanegen_runtime::ir::Index::I),
+            Index::J => quote!(::kanegen_runtime::ir::Index::J),
+        };
+        let d = m.derivative;
+        quote!(::kanegen_runtime::ir::ModeFactor { field: #f, index: #idx, derivative: #d })
+    });
+    let nested = i.nested.iter().map(integrand);
+    quote!(::kanegen_runtime::ir::Integrand { weight: #w, modes: vec![#(#modes),*], nested: vec![#(#nested),*] })
+}
+
+fn kernel(k: &Kernel) -> TokenStream {
+    let d = match &k.domain {
+        Domain::Integral => quote!(::kanegen_runtime::ir::Domain::Integral),
+        Domain::Point { at } => {
+            let at = weight(at);
+            quote!(::kanegen_runtime::ir::Domain::Point { at: #at })
+        }
+    };
+    let i = integrand(&k.integrand);
+    quote!(::kanegen_runtime::ir::Kernel { domain: #d, integrand: #i })
+}
+
+fn coord(c: &CoordRef) -> TokenStream {
+    let f = s(&c.field);
+    let o = c.order;
+    quote!(::kanegen_runtime::ir::CoordRef { field: #f, order: #o })
+}
+
+fn motion(m: &MotionPoly) -> TokenStream {
+    let terms = m.terms.iter().map(|m: &MotionMonomial| {
+        let c = rational(m.coeff);
+        let fs = m.factors.iter().map(|(sr, p)| {
+            let (sg, d) = (sr.signal, sr.derivative);
+            quote!((::kanegen_runtime::ir::SignalRef { signal: #sg, derivative: #d }, #p))
+        });
+        quote!(::kanegen_runtime::ir::MotionMonomial { coeff: #c, factors: vec![#(#fs),*] })
+    });
+    quote!(::kanegen_runtime::ir::MotionPoly {
+        terms: vec![#(#terms),*]
+    })
+}
+
+fn term(t: &Term) -> TokenStream {
+    let kind = match t.kind {
+        TermKind::Mass => quote!(Mass),
+        TermKind::Gyroscopic => quote!(Gyroscopic),
+        TermKind::Damping => quote!(Damping),
+        TermKind::Stiffness => quote!(Stiffness),
+        TermKind::StiffnessCorrection => quote!(StiffnessCorrection),
+        TermKind::Forcing => quote!(Forcing),
+    };
+    let c = match &t.coordinate {
+        None => quote!(::core::option::Option::None),
+        Some(c) => {
+            let c = coord(c);
+            quote!(::core::option::Option::Some(#c))
+        }
+    };
+    let m = motion(&t.motion);
+    let k = kernel(&t.kernel);
+    quote!(::kanegen_runtime::ir::Term { kind: ::kanegen_runtime::ir::TermKind::#kind, coordinate: #c, motion: #m, kernel: #k })
+}
+
+fn ir_tokens(sys: &DerivedSystem) -> TokenStream {
+    let model = s(&sys.model);
+    let constants = sys.constants.iter().map(|c| s(c));
+    let signals = sys.signals.iter().map(|c| s(c));
+    let fields = sys.fields.iter().map(|f: &FieldInfo| {
+        let (n, fam, cnt) = (s(&f.name), s(&f.family), s(&f.count));
+        let dir = match f.direction {
+            None => quote!(::core::option::Option::None),
+            Some(d) => quote!(::core::option::Option::Some(#d)),
+        };
+        let md = f.max_derivative;
+        quote!(::kanegen_runtime::ir::FieldInfo { name: #n, family: #fam, count: #cnt, direction: #dir, max_derivative: #md })
+    });
+    let upper = weight(&sys.domain_upper);
+    let eqs = sys.equations.iter().map(|e: &EquationFamily| {
+        let f = s(&e.field);
+        let ts = e.terms.iter().map(term);
+        quote!(::kanegen_runtime::ir::EquationFamily { field: #f, terms: vec![#(#ts),*] })
+    });
+    let outs = sys.outputs.iter().map(|o: &Output| {
+        let n = s(&o.name);
+        let ts = o.terms.iter().map(|t: &OutputTerm| {
+            let cs = t.coordinates.iter().map(coord);
+            let k = kernel(&t.kernel);
+            quote!(::kanegen_runtime::ir::OutputTerm { coordinates: vec![#(#cs),*], kernel: #k })
+        });
+        quote!(::kanegen_runtime::ir::Output { name: #n, terms: vec![#(#ts),*] })
+    });
+    quote! {
+        ::kanegen_runtime::ir::DerivedSystem {
+            model: #model,
+            constants: vec![#(#constants),*],
+            signals: vec![#(#signals),*],
+            fields: vec![#(#fields),*],
+            domain_upper: #upper,
+            equations: vec![#(#eqs),*],
+            outputs: vec![#(#outs),*],
+        }
+    }
+}
+
+// ---- files ------------------------------------------------------------------------
+
+/// Format the items of a generated file and prepend its header: the
+/// `@generated` line (with `version`, if given) and `info` as `//` comment
+/// lines. (`//!` lines are not possible: a file pulled in with `include!`
+/// may not carry inner attributes or inner doc comments, error E0753; the
+/// same information is on each type's `///` documentation.)
+///
+/// # Errors
+/// [`EmitError::Unparsable`] if the tokens do not parse (a generator bug).
+pub fn render_file(
+    version: Option<&str>,
+    info: &[String],
+    items: TokenStream,
+) -> Result<String, EmitError> {
+    let file = syn::parse2::<syn::File>(items.clone()).map_err(|e| EmitError::Unparsable {
+        message: e.to_string(),
+        tokens: items.to_string(),
+    })?;
+    let body = prettyplease::unparse(&file);
+    let mut out = match version {
+        Some(v) => format!("// @generated by kanegen {v}. Do not edit.\n"),
+        None => "// @generated by kanegen. Do not edit.\n".to_string(),
+    };
+    out.push_str("//\n");
+    for l in info {
+        for l in l.lines() {
+            if l.is_empty() {
+                out.push_str("//\n");
+            } else {
+                out.push_str("// ");
+                out.push_str(l);
+                out.push('\n');
+            }
+        }
+    }
+    out.push('\n');
+    out.push_str(&body);
+    Ok(out)
+}
+
+/// FNV-1a 64-bit hash, stable across platforms and Rust versions.
+#[must_use]
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}

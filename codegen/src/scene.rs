@@ -1,0 +1,265 @@
+//! The scene specialization spec: what a build script states about the
+//! prescribed motion, the wanted outputs and the initial state, so that the
+//! generator can leave out every term and degree of freedom the scene does not
+//! need (see [`crate::specialize`]).
+
+use std::fmt;
+
+/// Standard names of the six motion signals, in the order of
+/// [`kanegen_runtime::ir::DerivedSystem::signals`].
+pub const SIGNAL_NAMES: [&str; 6] = ["w1", "w2", "w3", "v1", "v2", "v3"];
+
+/// What a scene says about one prescribed motion signal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SignalClass {
+    /// Identically zero (so is its rate).
+    Zero,
+    /// Constant in time, so its rate is zero. `Some(value)` folds the value
+    /// into the kernel at build time; `None` makes it a run-time parameter
+    /// of the kernel's constructor.
+    Constant(Option<f64>),
+    /// Varies linearly in time: the signal itself is time-varying but its
+    /// rate is constant (e.g. `v1 = 25 t`, a constant axial acceleration).
+    /// `Some(rate)` folds the rate at build time; `None` makes it a run-time
+    /// parameter.
+    ConstantRate(Option<f64>),
+    /// Any function of time, read from the motion source at every evaluation.
+    TimeVarying,
+}
+
+impl SignalClass {
+    /// Whether the signal (derivative 0) or its rate (derivative 1) is
+    /// identically zero under this class.
+    #[must_use]
+    pub fn is_zero(self, derivative: u8) -> bool {
+        match self {
+            SignalClass::Zero => true,
+            SignalClass::Constant(_) => derivative >= 1,
+            SignalClass::ConstantRate(_) => derivative >= 2,
+            SignalClass::TimeVarying => false,
+        }
+    }
+
+    /// How the signal (`derivative` 0) or its rate (1) enters the kernel,
+    /// provided it is not zero.
+    #[must_use]
+    pub fn value_kind(self, derivative: u8) -> ValueKind {
+        match (self, derivative) {
+            (SignalClass::Zero, _) => ValueKind::Known(0.0),
+            (SignalClass::Constant(v), 0) | (SignalClass::ConstantRate(v), 1) => match v {
+                Some(v) => ValueKind::Known(v),
+                None => ValueKind::Parameter,
+            },
+            (SignalClass::Constant(_), _) => ValueKind::Known(0.0),
+            (SignalClass::ConstantRate(_), d) if d >= 2 => ValueKind::Known(0.0),
+            _ => ValueKind::Varying,
+        }
+    }
+}
+
+/// How a signal value enters a kernel (see [`SignalClass::value_kind`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ValueKind {
+    /// Known at build time: folded into the literals.
+    Known(f64),
+    /// Constant, given to the kernel's constructor.
+    Parameter,
+    /// Read from the motion source at run time.
+    Varying,
+}
+
+impl fmt::Display for SignalClass {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SignalClass::Zero => write!(f, "zero"),
+            SignalClass::Constant(Some(v)) => write!(f, "constant {v:?}"),
+            SignalClass::Constant(None) => write!(f, "constant (run-time parameter)"),
+            SignalClass::ConstantRate(Some(v)) => write!(f, "constant rate {v:?}"),
+            SignalClass::ConstantRate(None) => write!(f, "constant rate (run-time parameter)"),
+            SignalClass::TimeVarying => write!(f, "time-varying"),
+        }
+    }
+}
+
+/// A scene: the class of each motion signal, the wanted outputs and the
+/// fields that start nonzero.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneSpec {
+    /// Scene name (a Rust identifier fragment, e.g. `spin_up`); names the
+    /// generated type together with the model.
+    pub name: String,
+    /// Class of each signal, in the order `w1 w2 w3 v1 v2 v3`.
+    pub signals: [SignalClass; 6],
+    /// Names of the wanted outputs (e.g. `tip_u2`); empty means all.
+    pub outputs: Vec<String>,
+    /// Fields whose initial state (coordinates or speeds) may be nonzero.
+    pub initially_nonzero: Vec<String>,
+}
+
+impl SceneSpec {
+    /// The unspecialized scene: every signal time-varying, all outputs
+    /// wanted, every field possibly nonzero at the start.
+    #[must_use]
+    pub fn full() -> SceneSpec {
+        SceneSpec {
+            name: "full".into(),
+            signals: [SignalClass::TimeVarying; 6],
+            outputs: Vec::new(),
+            initially_nonzero: vec!["*".into()],
+        }
+    }
+
+    /// A scene named `name` with every signal zero, all outputs wanted and
+    /// the beam at rest; refine it with [`SceneSpec::signal`],
+    /// [`SceneSpec::outputs`] and [`SceneSpec::initially_nonzero`].
+    #[must_use]
+    pub fn at_rest(name: &str) -> SceneSpec {
+        SceneSpec {
+            name: name.into(),
+            signals: [SignalClass::Zero; 6],
+            outputs: Vec::new(),
+            initially_nonzero: Vec::new(),
+        }
+    }
+
+    /// Set the class of the signal with standard name `name` (`w1` ... `v3`)
+    /// or index `0..6`.
+    ///
+    /// # Panics
+    /// Panics on an unknown signal name (a typo in a build script).
+    #[must_use]
+    pub fn signal(mut self, name: &str, class: SignalClass) -> SceneSpec {
+        let k = SIGNAL_NAMES
+            .iter()
+            .position(|s| *s == name)
+            .or_else(|| name.parse::<usize>().ok().filter(|k| *k < 6))
+            .unwrap_or_else(|| {
+                panic!("unknown motion signal `{name}` (expected w1 w2 w3 v1 v2 v3)")
+            });
+        self.signals[k] = class;
+        self
+    }
+
+    /// Set the wanted outputs (empty: all).
+    #[must_use]
+    pub fn outputs(mut self, names: &[&str]) -> SceneSpec {
+        self.outputs = names.iter().map(|s| (*s).to_string()).collect();
+        self
+    }
+
+    /// Set the fields that start nonzero (`"*"` means every field).
+    #[must_use]
+    pub fn initially_nonzero(mut self, fields: &[&str]) -> SceneSpec {
+        self.initially_nonzero = fields.iter().map(|s| (*s).to_string()).collect();
+        self
+    }
+
+    /// Whether field `name` may start nonzero.
+    #[must_use]
+    pub fn starts_nonzero(&self, name: &str) -> bool {
+        self.initially_nonzero.iter().any(|f| f == name || f == "*")
+    }
+
+    /// Whether output `name` is wanted.
+    #[must_use]
+    pub fn wants_output(&self, name: &str) -> bool {
+        self.outputs.is_empty() || self.outputs.iter().any(|o| o == name)
+    }
+
+    /// Whether no signal varies in time (every signal zero or constant):
+    /// such a scene gives a linear time-invariant system.
+    #[must_use]
+    pub fn is_constant_motion(&self) -> bool {
+        self.signals
+            .iter()
+            .all(|c| matches!(c, SignalClass::Zero | SignalClass::Constant(_)))
+    }
+
+    /// One line describing the scene, for headers and audits: its name and
+    /// [`SceneSpec::describe`].
+    #[must_use]
+    pub fn summary(&self) -> String {
+        format!("{}: {}", self.name, self.describe())
+    }
+
+    /// The signal classes, wanted outputs and initial state, in words.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        let sig: Vec<String> = self
+            .signals
+            .iter()
+            .zip(SIGNAL_NAMES)
+            .filter(|(c, _)| **c != SignalClass::Zero)
+            .map(|(c, n)| format!("{n}: {c}"))
+            .collect();
+        let sig = if sig.is_empty() {
+            "all signals zero".to_string()
+        } else {
+            sig.join(", ")
+        };
+        let outs = if self.outputs.is_empty() {
+            "all".to_string()
+        } else {
+            self.outputs.join(", ")
+        };
+        let init = if self.initially_nonzero.is_empty() {
+            "at rest".to_string()
+        } else {
+            format!("initially nonzero: {}", self.initially_nonzero.join(", "))
+        };
+        format!("{sig}; outputs: {outs}; {init}")
+    }
+}
+
+/// The five scenes of the seed paper's numerical examples (physics.md
+/// section 5), all outputs wanted:
+///
+/// 1. `spin_up`: `w3` time-varying, at rest;
+/// 2. `axial_rotation`: `w1 = 3` rad/s constant, `u2` initially nonzero;
+/// 3. `axial_acceleration`: `dv1 = 25` m/s^2 constant (`v1 = 25 t`), `u2` initially nonzero;
+/// 4. `lateral_translation`: `v2 = 10 (1 - cos t)` time-varying, at rest;
+/// 5. `axial_translation`: `v1 = 10 (1 - cos t)` time-varying, `u2` initially nonzero.
+#[must_use]
+pub fn seed_scenes() -> Vec<SceneSpec> {
+    vec![
+        SceneSpec::at_rest("spin_up").signal("w3", SignalClass::TimeVarying),
+        SceneSpec::at_rest("axial_rotation")
+            .signal("w1", SignalClass::Constant(Some(3.0)))
+            .initially_nonzero(&["u2"]),
+        SceneSpec::at_rest("axial_acceleration")
+            .signal("v1", SignalClass::ConstantRate(Some(25.0)))
+            .initially_nonzero(&["u2"]),
+        SceneSpec::at_rest("lateral_translation").signal("v2", SignalClass::TimeVarying),
+        SceneSpec::at_rest("axial_translation")
+            .signal("v1", SignalClass::TimeVarying)
+            .initially_nonzero(&["u2"]),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn classes() {
+        assert!(SignalClass::Zero.is_zero(0));
+        assert!(SignalClass::Constant(None).is_zero(1));
+        assert!(!SignalClass::Constant(None).is_zero(0));
+        assert!(!SignalClass::ConstantRate(None).is_zero(1));
+        assert_eq!(
+            SignalClass::ConstantRate(Some(2.0)).value_kind(1),
+            ValueKind::Known(2.0)
+        );
+        assert_eq!(
+            SignalClass::ConstantRate(Some(2.0)).value_kind(0),
+            ValueKind::Varying
+        );
+        assert_eq!(
+            SignalClass::Constant(None).value_kind(0),
+            ValueKind::Parameter
+        );
+        assert!(SceneSpec::full().starts_nonzero("u3"));
+        assert!(seed_scenes()[1].is_constant_motion());
+        assert!(!seed_scenes()[2].is_constant_motion());
+    }
+}

@@ -1,0 +1,82 @@
+//! Snapshots of the derived equations: a change here is a change of
+//! physics and must be reviewed (`cargo insta review`), never blessed blindly.
+
+use kanegen::audit::{Format, diff, hand_differences, render};
+
+fn derive(name: &str) -> kanegen::Derivation {
+    kanegen::derive_model(name).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn fixture(name: &str) -> kanegen::Derivation {
+    let path = format!("{}/tests/fixtures/{name}.kane", env!("CARGO_MANIFEST_DIR"));
+    let src = std::fs::read_to_string(&path).unwrap();
+    kanegen::derive_source(&src, &format!("tests/fixtures/{name}.kane"))
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn cl_audit_markdown() {
+    insta::assert_snapshot!(render(&derive("cl"), Format::Markdown));
+}
+
+#[test]
+fn hdv_audit_text() {
+    insta::assert_snapshot!(render(&derive("hdv"), Format::Text));
+}
+
+#[test]
+fn cl_versus_hdv_is_exactly_the_geometric_stiffness() {
+    insta::assert_snapshot!(diff(&derive("cl"), &derive("hdv"), Format::Text));
+}
+
+#[test]
+fn hub_offset_audit() {
+    insta::assert_snapshot!(render(&fixture("hub_offset"), Format::Text));
+}
+
+#[test]
+fn tip_mass_audit() {
+    insta::assert_snapshot!(render(&fixture("tip_mass"), Format::Text));
+}
+
+#[test]
+fn planar_audit() {
+    insta::assert_snapshot!(render(&fixture("planar"), Format::Text));
+}
+
+#[test]
+fn hand_stated_partial_velocity_agrees() {
+    let d = fixture("hdv_check_pv");
+    assert!(
+        hand_differences(&d).is_empty(),
+        "{}",
+        render(&d, Format::Text)
+    );
+}
+
+#[test]
+fn a_wrong_hand_derivation_is_reported_term_by_term() {
+    // The CL partial velocity stated for the HDV model: it misses the
+    // q-dependent axial part, which the audit must show.
+    let src = kanegen::models::shipped("hdv").unwrap().replacen(
+        "    strain_energy =",
+        "    check partial_velocity(u2) = phi(u2, i) * a2;\n    strain_energy =",
+        1,
+    );
+    let d = kanegen::derive_source(&src, "wrong.kane").unwrap();
+    assert_eq!(
+        hand_differences(&d),
+        vec!["partial velocity of `u2`".to_string()]
+    );
+    let text = render(&d, Format::Text);
+    let section = &text[text.find("Hand-stated").unwrap()..];
+    insta::assert_snapshot!(section);
+}
+
+#[test]
+fn json_is_the_term_table() {
+    let d = derive("hdv");
+    let json = render(&d, Format::Json);
+    let back: kanegen::ir::DerivedSystem = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, d.system);
+}

@@ -1,0 +1,839 @@
+//! The generic (dynamic-size) path: a [`DerivedSystem`] evaluated
+//! numerically at run time, for any mode counts, without generated code.
+//!
+//! Every term's kernel is assembled once at construction (with the
+//! [`crate::assemble`] machinery) and stored with its motion factor; terms
+//! whose factor is a pure number are summed into constant matrices, so that
+//! the right-hand side only evaluates the motion-dependent ones. The mass
+//! matrix is factorized once.
+//!
+//! Coordinates concatenate the fields in `DerivedSystem::fields` order,
+//! skipping fields with zero modes (terms that multiply them, and equation
+//! families they own, are dropped), and the state is `y = [q; qdot]`.
+
+use crate::assemble::{AssembleError, KernelContext, kernel_matrix, output_term_matrix};
+use crate::ir::{CoordRef, DerivedSystem, MotionPoly, TermKind};
+use crate::modes::{ModeFamily, family_by_name};
+use crate::motion::MotionSource;
+use crate::quadrature::QuadratureOptions;
+use crate::system::{FirstOrderSystem, Outputs};
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn, LU};
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// Why a generic system could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum GenericError {
+    /// Kernel evaluation failed.
+    #[error("term {term} of equation family {equation}: {source}")]
+    Assemble {
+        /// Equation family index (`usize::MAX` for outputs and the domain).
+        equation: usize,
+        /// Term index within the family (or output index).
+        term: usize,
+        /// The underlying failure.
+        source: AssembleError,
+    },
+    /// The length of the body could not be evaluated.
+    #[error("domain: {0}")]
+    Domain(AssembleError),
+    /// A field names a family that is neither built in nor overridden.
+    #[error("field `{field}`: unknown mode family `{family}` (and no override given)")]
+    UnknownFamily {
+        /// Field name.
+        field: String,
+        /// Family name.
+        family: String,
+    },
+    /// No mode count for a field (by field name or count-parameter name).
+    #[error("no mode count for field `{field}` (give `{field}` or `{count}`)")]
+    MissingModeCount {
+        /// Field name.
+        field: String,
+        /// The description's count parameter.
+        count: String,
+    },
+    /// An equation family or term refers to an undeclared field.
+    #[error("reference to undeclared field `{field}`")]
+    UnknownField {
+        /// The name used.
+        field: String,
+    },
+    /// A term multiplying accelerations has a motion-dependent factor.
+    #[error(
+        "term {term} of equation family {equation} multiplies accelerations with a motion-dependent factor"
+    )]
+    NonConstantMass {
+        /// Equation family index.
+        equation: usize,
+        /// Term index.
+        term: usize,
+    },
+    /// A coordinate's time-derivative order is not usable where it appears.
+    #[error("coordinate `{field}` with time-derivative order {order} cannot appear here")]
+    InvalidCoordinateOrder {
+        /// Field.
+        field: String,
+        /// Order.
+        order: u8,
+    },
+    /// A motion factor refers to a signal or derivative that does not exist.
+    #[error(
+        "motion factor refers to signal {signal} derivative {derivative} (only 6 signals, rates up to 1)"
+    )]
+    InvalidSignal {
+        /// Signal position.
+        signal: u8,
+        /// Derivative order.
+        derivative: u8,
+    },
+    /// The mass matrix is singular or numerically so.
+    #[error("the mass matrix is singular or ill-conditioned (pivot ratio {ratio:e})")]
+    SingularMass {
+        /// Smallest over largest pivot magnitude.
+        ratio: f64,
+    },
+}
+
+/// Numbers and choices that turn a derived system into a numeric one.
+#[derive(Clone, Default)]
+pub struct Parameters {
+    /// Values of the model's constants.
+    pub constants: BTreeMap<String, f64>,
+    /// Mode count per field, keyed by field name or by the field's
+    /// count-parameter name (`mu2`); the field name wins if both are given.
+    pub mode_counts: BTreeMap<String, usize>,
+    /// Per-field family overrides (else `FieldInfo::family` is looked up
+    /// with [`family_by_name`]).
+    pub families: BTreeMap<String, Arc<dyn ModeFamily>>,
+    /// Declare the motion constant in time (the system cannot see that from
+    /// a [`MotionSource`]); see [`GenericSystem::is_time_invariant`].
+    pub time_invariant: bool,
+    /// Quadrature settings for the kernels.
+    pub quadrature: QuadratureOptions,
+}
+
+/// Where one field's coordinates sit in `q`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CoordinateBlock {
+    /// Field name.
+    pub field: String,
+    /// Offset of its first coordinate in `q`.
+    pub offset: usize,
+    /// Number of coordinates (modes), never zero.
+    pub count: usize,
+}
+
+/// One term's numeric kernel, with what it needs to be used or baked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TermMatrix {
+    /// Equation family index in `DerivedSystem::equations`.
+    pub equation: usize,
+    /// Term index in that family.
+    pub term: usize,
+    /// Kind of the term.
+    pub kind: TermKind,
+    /// The equation family's field (rows).
+    pub row_field: String,
+    /// The coordinates multiplied (columns), `None` for forcing.
+    pub coordinate: Option<CoordRef>,
+    /// Motion factor.
+    pub motion: MotionPoly,
+    /// `count(row) x count(col)`, or `count(row) x 1` for forcing.
+    pub matrix: DMatrix<f64>,
+}
+
+/// One output term's numeric kernel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutputMatrix {
+    /// Output index in `DerivedSystem::outputs`.
+    pub output: usize,
+    /// Term index.
+    pub term: usize,
+    /// Coordinates multiplied (0, 1 or 2).
+    pub coordinates: Vec<CoordRef>,
+    /// `1 x 1`, `count_a x 1` or `count_a x count_b`.
+    pub matrix: DMatrix<f64>,
+}
+
+struct Field {
+    name: String,
+    family: Arc<dyn ModeFamily>,
+    count: usize,
+}
+
+fn resolve_fields(system: &DerivedSystem, params: &Parameters) -> Result<Vec<Field>, GenericError> {
+    system
+        .fields
+        .iter()
+        .map(|info| {
+            let family = match params.families.get(&info.name) {
+                Some(f) => Arc::clone(f),
+                None => family_by_name(&info.family).map(Arc::from).ok_or_else(|| {
+                    GenericError::UnknownFamily {
+                        field: info.name.clone(),
+                        family: info.family.clone(),
+                    }
+                })?,
+            };
+            let count = params
+                .mode_counts
+                .get(&info.name)
+                .or_else(|| params.mode_counts.get(&info.count))
+                .copied()
+                .ok_or_else(|| GenericError::MissingModeCount {
+                    field: info.name.clone(),
+                    count: info.count.clone(),
+                })?;
+            Ok(Field {
+                name: info.name.clone(),
+                family,
+                count,
+            })
+        })
+        .collect()
+}
+
+fn context<'a>(
+    system: &DerivedSystem,
+    params: &Parameters,
+    fields: &'a [Field],
+) -> Result<KernelContext<'a>, GenericError> {
+    let mut ctx = KernelContext::new(system, params.constants.clone())
+        .map_err(GenericError::Domain)?
+        .with_options(params.quadrature);
+    for f in fields {
+        ctx.add_field(f.name.clone(), f.family.as_ref(), f.count);
+    }
+    Ok(ctx)
+}
+
+fn count_of(fields: &[Field], name: &str) -> Result<usize, GenericError> {
+    fields
+        .iter()
+        .find(|f| f.name == name)
+        .map(|f| f.count)
+        .ok_or_else(|| GenericError::UnknownField { field: name.into() })
+}
+
+fn term_matrices_with(
+    system: &DerivedSystem,
+    fields: &[Field],
+    ctx: &KernelContext<'_>,
+) -> Result<Vec<TermMatrix>, GenericError> {
+    let mut out = Vec::new();
+    for (e, family) in system.equations.iter().enumerate() {
+        if count_of(fields, &family.field)? == 0 {
+            continue;
+        }
+        for (t, term) in family.terms.iter().enumerate() {
+            if let Some(c) = &term.coordinate
+                && count_of(fields, &c.field)? == 0
+            {
+                continue;
+            }
+            let col = term.coordinate.as_ref().map(|c| c.field.as_str());
+            let matrix =
+                kernel_matrix(&term.kernel, &family.field, col, ctx).map_err(|source| {
+                    GenericError::Assemble {
+                        equation: e,
+                        term: t,
+                        source,
+                    }
+                })?;
+            out.push(TermMatrix {
+                equation: e,
+                term: t,
+                kind: term.kind,
+                row_field: family.field.clone(),
+                coordinate: term.coordinate.clone(),
+                motion: term.motion.clone(),
+                matrix,
+            });
+        }
+    }
+    Ok(out)
+}
+
+fn output_matrices_with(
+    system: &DerivedSystem,
+    fields: &[Field],
+    ctx: &KernelContext<'_>,
+) -> Result<Vec<OutputMatrix>, GenericError> {
+    let mut out = Vec::new();
+    for (o, output) in system.outputs.iter().enumerate() {
+        'terms: for (t, term) in output.terms.iter().enumerate() {
+            for c in &term.coordinates {
+                if count_of(fields, &c.field)? == 0 {
+                    continue 'terms;
+                }
+            }
+            let matrix =
+                output_term_matrix(term, ctx).map_err(|source| GenericError::Assemble {
+                    equation: usize::MAX,
+                    term: o,
+                    source,
+                })?;
+            out.push(OutputMatrix {
+                output: o,
+                term: t,
+                coordinates: term.coordinates.clone(),
+                matrix,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The numeric matrix of every kept term, per (equation family, term
+/// index): what the kernel generator bakes into generated code. Terms of
+/// zero-mode fields are left out.
+///
+/// # Errors
+/// See [`GenericError`].
+pub fn term_matrices(
+    system: &DerivedSystem,
+    params: &Parameters,
+) -> Result<Vec<TermMatrix>, GenericError> {
+    let fields = resolve_fields(system, params)?;
+    let ctx = context(system, params, &fields)?;
+    term_matrices_with(system, &fields, &ctx)
+}
+
+/// The numeric matrix of every kept output term (see [`term_matrices`]).
+///
+/// # Errors
+/// See [`GenericError`].
+pub fn output_matrices(
+    system: &DerivedSystem,
+    params: &Parameters,
+) -> Result<Vec<OutputMatrix>, GenericError> {
+    let fields = resolve_fields(system, params)?;
+    let ctx = context(system, params, &fields)?;
+    output_matrices_with(system, &fields, &ctx)
+}
+
+/// Output names must be `&'static str` for the [`Outputs`] trait; names are
+/// interned so that building many systems leaks each distinct name once.
+fn intern(name: &str) -> &'static str {
+    static NAMES: OnceLock<Mutex<BTreeSet<&'static str>>> = OnceLock::new();
+    let names = NAMES.get_or_init(|| Mutex::new(BTreeSet::new()));
+    match names.lock() {
+        Ok(mut set) => {
+            if let Some(s) = set.get(name) {
+                s
+            } else {
+                let s: &'static str = Box::leak(name.to_owned().into_boxed_str());
+                set.insert(s);
+                s
+            }
+        }
+        Err(_) => Box::leak(name.to_owned().into_boxed_str()),
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Target {
+    Stiffness,
+    Gyroscopic,
+    Forcing,
+}
+
+/// A motion-dependent term, placed in the global coordinate vector.
+struct Varying {
+    target: Target,
+    motion: MotionPoly,
+    row: usize,
+    col: usize,
+    matrix: DMatrix<f64>,
+}
+
+enum MassSolver {
+    Cholesky(Cholesky<f64, Dyn>),
+    Lu(LU<f64, Dyn, Dyn>),
+}
+
+impl MassSolver {
+    fn solve_vec(&self, b: &mut DVector<f64>) {
+        match self {
+            MassSolver::Cholesky(c) => c.solve_mut(b),
+            MassSolver::Lu(lu) => {
+                if !lu.solve_mut(b) {
+                    b.fill(f64::NAN);
+                }
+            }
+        }
+    }
+
+    fn solve_mat(&self, b: &DMatrix<f64>) -> DMatrix<f64> {
+        match self {
+            MassSolver::Cholesky(c) => c.solve(b),
+            MassSolver::Lu(lu) => lu
+                .solve(b)
+                .unwrap_or_else(|| DMatrix::from_element(b.nrows(), b.ncols(), f64::NAN)),
+        }
+    }
+}
+
+struct OutputEval {
+    constant: f64,
+    /// (state offset, vector)
+    linear: Vec<(usize, DVector<f64>)>,
+    /// (state offset a, state offset b, matrix)
+    quadratic: Vec<(usize, usize, DMatrix<f64>)>,
+}
+
+/// A derived system evaluated numerically, for any mode counts.
+pub struct GenericSystem<M: MotionSource> {
+    motion: M,
+    layout: Vec<CoordinateBlock>,
+    n: usize,
+    mass: DMatrix<f64>,
+    solver: MassSolver,
+    elastic: DMatrix<f64>,
+    k0: DMatrix<f64>,
+    g0: DMatrix<f64>,
+    f0: DVector<f64>,
+    varying: Vec<Varying>,
+    terms: Vec<TermMatrix>,
+    outputs: Vec<OutputEval>,
+    output_names: Vec<&'static str>,
+    time_invariant: bool,
+    scratch: Mutex<DVector<f64>>,
+}
+
+fn check_signals(motion: &MotionPoly) -> Result<(), GenericError> {
+    for m in &motion.terms {
+        for (s, _) in &m.factors {
+            if s.signal >= 6 || s.derivative >= 2 {
+                return Err(GenericError::InvalidSignal {
+                    signal: s.signal,
+                    derivative: s.derivative,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+const NO_MOTION: [[f64; 2]; 6] = [[0.0; 2]; 6];
+
+impl<M: MotionSource> GenericSystem<M> {
+    /// Assemble `system` with `params`, driven by `motion`.
+    ///
+    /// # Errors
+    /// See [`GenericError`]: unknown families or fields, missing counts or
+    /// constants, kernels that cannot be evaluated, a motion-dependent or
+    /// singular mass matrix.
+    pub fn new(
+        system: &DerivedSystem,
+        params: &Parameters,
+        motion: M,
+    ) -> Result<Self, GenericError> {
+        let fields = resolve_fields(system, params)?;
+        let ctx = context(system, params, &fields)?;
+        let mut layout = Vec::new();
+        let mut n = 0;
+        for f in &fields {
+            if f.count > 0 {
+                layout.push(CoordinateBlock {
+                    field: f.name.clone(),
+                    offset: n,
+                    count: f.count,
+                });
+                n += f.count;
+            }
+        }
+        let offset = |name: &str| layout.iter().find(|b| b.field == name).map(|b| b.offset);
+        let terms = term_matrices_with(system, &fields, &ctx)?;
+        let mut mass = DMatrix::zeros(n, n);
+        let mut elastic = DMatrix::zeros(n, n);
+        let mut k0 = DMatrix::zeros(n, n);
+        let mut g0 = DMatrix::zeros(n, n);
+        let mut f0 = DVector::zeros(n);
+        let mut varying = Vec::new();
+        for tm in &terms {
+            check_signals(&tm.motion)?;
+            let row = offset(&tm.row_field).unwrap_or(0);
+            let (rows, cols) = tm.matrix.shape();
+            let constant = tm.motion.is_constant();
+            let factor = if constant {
+                tm.motion.eval(&NO_MOTION)
+            } else {
+                0.0
+            };
+            let Some(coord) = &tm.coordinate else {
+                if constant {
+                    f0.rows_mut(row, rows)
+                        .axpy(factor, &tm.matrix.column(0), 1.0);
+                } else {
+                    varying.push(Varying {
+                        target: Target::Forcing,
+                        motion: tm.motion.clone(),
+                        row,
+                        col: 0,
+                        matrix: tm.matrix.clone(),
+                    });
+                }
+                continue;
+            };
+            let col = offset(&coord.field).unwrap_or(0);
+            let target = match coord.order {
+                2 => {
+                    if !constant {
+                        return Err(GenericError::NonConstantMass {
+                            equation: tm.equation,
+                            term: tm.term,
+                        });
+                    }
+                    let mut block = mass.view_mut((row, col), (rows, cols));
+                    block += &tm.matrix * factor;
+                    continue;
+                }
+                1 => Target::Gyroscopic,
+                0 => Target::Stiffness,
+                order => {
+                    return Err(GenericError::InvalidCoordinateOrder {
+                        field: coord.field.clone(),
+                        order,
+                    });
+                }
+            };
+            if constant {
+                let dest = if target == Target::Stiffness {
+                    &mut k0
+                } else {
+                    &mut g0
+                };
+                let mut block = dest.view_mut((row, col), (rows, cols));
+                block += &tm.matrix * factor;
+                if tm.kind == TermKind::Stiffness && target == Target::Stiffness {
+                    let mut block = elastic.view_mut((row, col), (rows, cols));
+                    block += &tm.matrix * factor;
+                }
+            } else {
+                varying.push(Varying {
+                    target,
+                    motion: tm.motion.clone(),
+                    row,
+                    col,
+                    matrix: tm.matrix.clone(),
+                });
+            }
+        }
+        let solver = factorize(&mass)?;
+
+        let mut outputs = Vec::new();
+        let mut output_names = Vec::new();
+        let out_terms = output_matrices_with(system, &fields, &ctx)?;
+        for (o, output) in system.outputs.iter().enumerate() {
+            output_names.push(intern(&output.name));
+            let mut eval = OutputEval {
+                constant: 0.0,
+                linear: Vec::new(),
+                quadratic: Vec::new(),
+            };
+            for om in out_terms.iter().filter(|t| t.output == o) {
+                let mut state_offset = Vec::new();
+                for c in &om.coordinates {
+                    let base = match c.order {
+                        0 => 0,
+                        1 => n,
+                        order => {
+                            return Err(GenericError::InvalidCoordinateOrder {
+                                field: c.field.clone(),
+                                order,
+                            });
+                        }
+                    };
+                    state_offset.push(base + offset(&c.field).unwrap_or(0));
+                }
+                match state_offset.as_slice() {
+                    [] => eval.constant += om.matrix[(0, 0)],
+                    [a] => eval.linear.push((*a, om.matrix.column(0).into_owned())),
+                    [a, b] => eval.quadratic.push((*a, *b, om.matrix.clone())),
+                    _ => {}
+                }
+            }
+            outputs.push(eval);
+        }
+        let time_invariant = params.time_invariant || varying.is_empty();
+        Ok(GenericSystem {
+            motion,
+            layout,
+            n,
+            mass,
+            solver,
+            elastic,
+            k0,
+            g0,
+            f0,
+            varying,
+            terms,
+            outputs,
+            output_names,
+            time_invariant,
+            scratch: Mutex::new(DVector::zeros(n)),
+        })
+    }
+
+    /// Declare (or deny) that the motion is constant in time, overriding
+    /// [`Parameters::time_invariant`]. A system whose every motion factor is
+    /// a pure number is time invariant whatever this says.
+    #[must_use]
+    pub fn with_time_invariant(mut self, time_invariant: bool) -> Self {
+        self.time_invariant = time_invariant || self.varying.is_empty();
+        self
+    }
+
+    /// The prescribed motion.
+    pub fn motion(&self) -> &M {
+        &self.motion
+    }
+
+    /// Number of coordinates (half the state dimension).
+    #[must_use]
+    pub fn coordinate_count(&self) -> usize {
+        self.n
+    }
+
+    /// Where each (non-empty) field's coordinates sit in `q`.
+    #[must_use]
+    pub fn coordinate_layout(&self) -> &[CoordinateBlock] {
+        &self.layout
+    }
+
+    /// The constant mass matrix `M`.
+    #[must_use]
+    pub fn mass_matrix(&self) -> &DMatrix<f64> {
+        &self.mass
+    }
+
+    /// The elastic stiffness (terms of kind [`TermKind::Stiffness`]).
+    #[must_use]
+    pub fn elastic_stiffness(&self) -> &DMatrix<f64> {
+        &self.elastic
+    }
+
+    /// Every kept term's numeric matrix (see [`term_matrices`]).
+    #[must_use]
+    pub fn term_matrices(&self) -> &[TermMatrix] {
+        &self.terms
+    }
+
+    fn accumulate(&self, target: Target, t: f64, dest: &mut DMatrix<f64>) {
+        let values = self.motion.at(t).values;
+        for v in self.varying.iter().filter(|v| v.target == target) {
+            let f = v.motion.eval(&values);
+            let mut block = dest.view_mut((v.row, v.col), v.matrix.shape());
+            block += &v.matrix * f;
+        }
+    }
+
+    /// The total stiffness `K(t)` (elastic plus motion-dependent).
+    #[must_use]
+    pub fn stiffness_at(&self, t: f64) -> DMatrix<f64> {
+        let mut k = self.k0.clone();
+        self.accumulate(Target::Stiffness, t, &mut k);
+        k
+    }
+
+    /// The total velocity matrix `G(t)` (gyroscopic plus damping).
+    #[must_use]
+    pub fn gyroscopic_at(&self, t: f64) -> DMatrix<f64> {
+        let mut g = self.g0.clone();
+        self.accumulate(Target::Gyroscopic, t, &mut g);
+        g
+    }
+
+    /// The forcing `F(t)`.
+    #[must_use]
+    pub fn forcing_at(&self, t: f64) -> DVector<f64> {
+        let mut f = self.f0.clone();
+        let values = self.motion.at(t).values;
+        for v in self.varying.iter().filter(|v| v.target == Target::Forcing) {
+            let factor = v.motion.eval(&values);
+            f.rows_mut(v.row, v.matrix.nrows())
+                .axpy(factor, &v.matrix.column(0), 1.0);
+        }
+        f
+    }
+
+    /// `1/2 qdot^T M qdot`: the kinetic energy of the elastic motion relative
+    /// to the moving frame (NaN for a state of the wrong length).
+    #[must_use]
+    pub fn kinetic_energy(&self, y: &DVector<f64>) -> f64 {
+        if y.len() != 2 * self.n {
+            return f64::NAN;
+        }
+        let qd = y.rows(self.n, self.n);
+        0.5 * qd.dot(&(&self.mass * qd))
+    }
+
+    /// `1/2 q^T K_elastic q` (NaN for a state of the wrong length).
+    #[must_use]
+    pub fn strain_energy(&self, y: &DVector<f64>) -> f64 {
+        if y.len() != 2 * self.n {
+            return f64::NAN;
+        }
+        let q = y.rows(0, self.n);
+        0.5 * q.dot(&(&self.elastic * q))
+    }
+
+    /// The outputs for state `y`, in [`Outputs::output_names`] order.
+    #[must_use]
+    pub fn evaluate_outputs(&self, y: &DVector<f64>) -> Vec<f64> {
+        let mut out = vec![0.0; self.outputs.len()];
+        self.outputs_inplace(y, &mut out);
+        out
+    }
+
+    /// `M^-1 r` in place.
+    fn solve(&self, r: &mut DVector<f64>) {
+        self.solver.solve_vec(r);
+    }
+}
+
+/// Cholesky when `M` is symmetric (to quadrature accuracy) and positive
+/// definite, LU otherwise; refuse pivots below `n eps` of the largest.
+fn factorize(mass: &DMatrix<f64>) -> Result<MassSolver, GenericError> {
+    let n = mass.nrows();
+    if n == 0 {
+        return Ok(MassSolver::Lu(LU::new(DMatrix::zeros(0, 0))));
+    }
+    let threshold = (n as f64) * f64::EPSILON;
+    let scale = mass.amax();
+    let asym = (mass - mass.transpose()).amax();
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(GenericError::SingularMass { ratio: 0.0 });
+    }
+    if asym <= 1e-10 * scale {
+        let sym = (mass + mass.transpose()) * 0.5;
+        if let Some(c) = Cholesky::new(sym) {
+            let d = c.l_dirty().diagonal();
+            let (lo, hi) = (d.min(), d.max());
+            let ratio = (lo * lo) / (hi * hi);
+            if ratio > threshold {
+                return Ok(MassSolver::Cholesky(c));
+            }
+            return Err(GenericError::SingularMass { ratio });
+        }
+    }
+    let lu = LU::new(mass.clone());
+    let d = lu.u().diagonal().map(f64::abs);
+    let ratio = d.min() / d.max();
+    if ratio > threshold && ratio.is_finite() {
+        Ok(MassSolver::Lu(lu))
+    } else {
+        Err(GenericError::SingularMass { ratio })
+    }
+}
+
+impl<M: MotionSource> FirstOrderSystem for GenericSystem<M> {
+    type Dim = Dyn;
+
+    fn dim(&self) -> Dyn {
+        Dyn(2 * self.n)
+    }
+
+    /// `[qdot; M^-1 (F - G qdot - K q)]`; reuses an internal buffer (a new
+    /// one only if another thread is using it). A state of the wrong length
+    /// yields NaN.
+    fn rhs_inplace(&self, t: f64, y: &DVector<f64>, dy: &mut DVector<f64>) {
+        let n = self.n;
+        if y.len() != 2 * n || dy.len() != 2 * n {
+            dy.fill(f64::NAN);
+            return;
+        }
+        let mut guard = self.scratch.try_lock();
+        let mut local;
+        let r: &mut DVector<f64> = match guard.as_deref_mut() {
+            Ok(r) => r,
+            Err(_) => {
+                local = DVector::zeros(n);
+                &mut local
+            }
+        };
+        let q = y.rows(0, n);
+        let qd = y.rows(n, n);
+        r.copy_from(&self.f0);
+        r.gemv(-1.0, &self.k0, &q, 1.0);
+        r.gemv(-1.0, &self.g0, &qd, 1.0);
+        if !self.varying.is_empty() {
+            let values = self.motion.at(t).values;
+            for v in &self.varying {
+                let f = v.motion.eval(&values);
+                if f == 0.0 {
+                    continue;
+                }
+                let (rows, cols) = v.matrix.shape();
+                let mut dest = r.rows_mut(v.row, rows);
+                match v.target {
+                    Target::Forcing => dest.axpy(f, &v.matrix.column(0), 1.0),
+                    Target::Stiffness => dest.gemv(-f, &v.matrix, &q.rows(v.col, cols), 1.0),
+                    Target::Gyroscopic => dest.gemv(-f, &v.matrix, &qd.rows(v.col, cols), 1.0),
+                }
+            }
+        }
+        self.solve(r);
+        dy.rows_mut(0, n).copy_from(&qd);
+        dy.rows_mut(n, n).copy_from(r);
+    }
+
+    fn jacobian_inplace(&self, t: f64, jac: &mut DMatrix<f64>) {
+        let n = self.n;
+        if jac.shape() != (2 * n, 2 * n) {
+            jac.fill(f64::NAN);
+            return;
+        }
+        jac.fill(0.0);
+        jac.view_mut((0, n), (n, n)).fill_with_identity();
+        let a = self.solver.solve_mat(&self.stiffness_at(t));
+        let b = self.solver.solve_mat(&self.gyroscopic_at(t));
+        jac.view_mut((n, 0), (n, n)).copy_from(&(-a));
+        jac.view_mut((n, n), (n, n)).copy_from(&(-b));
+    }
+
+    fn is_time_invariant(&self) -> bool {
+        self.time_invariant
+    }
+
+    /// From `lambda^2 v + lambda B v + A v = 0` (`A = M^-1 K`, `B = M^-1 G`):
+    /// `|lambda| <= (|B| + sqrt(|B|^2 + 4 |A|)) / 2` with Frobenius norms.
+    fn spectral_radius_bound(&self, t: f64) -> Option<f64> {
+        let a = self.solver.solve_mat(&self.stiffness_at(t)).norm();
+        let b = self.solver.solve_mat(&self.gyroscopic_at(t)).norm();
+        let bound = 0.5 * (b + (b * b + 4.0 * a).sqrt());
+        bound.is_finite().then_some(bound.max(1.0))
+    }
+}
+
+impl<M: MotionSource> Outputs for GenericSystem<M> {
+    type OutDim = Dyn;
+
+    fn output_names(&self) -> &[&'static str] {
+        &self.output_names
+    }
+
+    /// Writes `min(out.len(), outputs)` values; NaN for a state of the
+    /// wrong length.
+    fn outputs_inplace(&self, y: &DVector<f64>, out: &mut [f64]) {
+        if y.len() != 2 * self.n {
+            out.fill(f64::NAN);
+            return;
+        }
+        for (o, eval) in out.iter_mut().zip(&self.outputs) {
+            let mut v = eval.constant;
+            for (a, vec) in &eval.linear {
+                v += vec.dot(&y.rows(*a, vec.len()));
+            }
+            for (a, b, m) in &eval.quadratic {
+                let ya = y.rows(*a, m.nrows());
+                let yb = y.rows(*b, m.ncols());
+                v += ya.dot(&(m * yb));
+            }
+            *o = v;
+        }
+    }
+}

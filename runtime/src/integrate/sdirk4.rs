@@ -1,0 +1,258 @@
+//! An L-stable, stiffly accurate 5-stage SDIRK method of order 4 with an
+//! embedded order-3 solution: Hairer & Wanner, *Solving Ordinary Differential
+//! Equations II*, Table IV.6.5 (gamma = 1/4, rational coefficients).
+//!
+//! The systems here are affine in `y`, `f(t, y) = A(t) y + b(t)`, with the
+//! exact Jacobian `A(t)`. A stage `K_i = f(t_i, E_i + h gamma K_i)` (with
+//! `E_i` the explicit part) is then solved exactly by one linear solve,
+//! `K_i = (I - h gamma A(t_i))^-1 f(t_i, E_i)`: Newton converges in one
+//! iteration. For time-invariant systems the factors of `I - h gamma A` are
+//! reused over stages and steps while `h` is unchanged (the controller keeps
+//! `h` when it would grow by less than 20%). The error estimate is filtered
+//! by `(I - h gamma A)^-1` so that stiff components do not spoil it.
+
+use nalgebra::{DefaultAllocator, OMatrix, OVector, allocator::Allocator};
+
+use super::linalg::{lu_factor, lu_solve};
+use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, hermite};
+use crate::system::FirstOrderSystem;
+
+const GAMMA: f64 = 0.25;
+const C: [f64; 5] = [0.25, 0.75, 11.0 / 20.0, 0.5, 1.0];
+const A: [[f64; 4]; 5] = [
+    [0.0, 0.0, 0.0, 0.0],
+    [0.5, 0.0, 0.0, 0.0],
+    [17.0 / 50.0, -1.0 / 25.0, 0.0, 0.0],
+    [371.0 / 1360.0, -137.0 / 2720.0, 15.0 / 544.0, 0.0],
+    [25.0 / 24.0, -49.0 / 48.0, 125.0 / 16.0, -85.0 / 12.0],
+];
+const B: [f64; 5] = [25.0 / 24.0, -49.0 / 48.0, 125.0 / 16.0, -85.0 / 12.0, 0.25];
+const BHAT: [f64; 5] = [59.0 / 48.0, -17.0 / 96.0, 225.0 / 32.0, -85.0 / 12.0, 0.0];
+
+pub(crate) struct Sdirk4<D: nalgebra::Dim>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
+    rtol: f64,
+    atol: f64,
+    h_max: f64,
+    h: f64,
+    t: f64,
+    t_prev: f64,
+    y: OVector<f64, D>,
+    y_prev: OVector<f64, D>,
+    f: OVector<f64, D>,
+    f_prev: OVector<f64, D>,
+    k: [OVector<f64, D>; 5],
+    e: OVector<f64, D>,
+    err: OVector<f64, D>,
+    jac: OMatrix<f64, D, D>,
+    lu: OMatrix<f64, D, D>,
+    piv: OVector<usize, D>,
+    time_invariant: bool,
+    /// The `h` the factors in `lu` belong to (time-invariant reuse).
+    factored_h: Option<f64>,
+    rejected_last: bool,
+}
+
+impl<D: nalgebra::Dim> Sdirk4<D>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
+    pub(crate) fn new<S>(
+        sys: &S,
+        t0: f64,
+        y0: &OVector<f64, D>,
+        t_end: f64,
+        options: &SolverOptions,
+    ) -> Self
+    where
+        S: FirstOrderSystem<Dim = D>,
+    {
+        let dim = sys.dim();
+        let mut f = y0.clone();
+        sys.rhs_inplace(t0, y0, &mut f);
+        let h0 = options.h0.unwrap_or_else(|| {
+            // Hairer's first guess: 1% of the state's scale over its rate's.
+            let zero = OVector::<f64, D>::zeros_generic(dim, nalgebra::U1);
+            let d0 = error_norm(y0, y0, &zero, options.rtol, options.atol.max(1e-300));
+            let d1 = error_norm(&f, y0, &zero, options.rtol, options.atol.max(1e-300));
+            if d0 < 1e-5 || d1 < 1e-5 {
+                1e-6
+            } else {
+                0.01 * d0 / d1
+            }
+        });
+        let span = (t_end - t0).max(f64::MIN_POSITIVE);
+        let h_max = options.h_max.unwrap_or(f64::INFINITY).min(span);
+        Sdirk4 {
+            rtol: options.rtol,
+            atol: options.atol,
+            h_max,
+            h: h0.min(h_max),
+            t: t0,
+            t_prev: t0,
+            y: y0.clone(),
+            y_prev: y0.clone(),
+            f_prev: f.clone(),
+            k: std::array::from_fn(|_| f.clone()),
+            e: f.clone(),
+            err: f.clone(),
+            f,
+            jac: OMatrix::<f64, D, D>::zeros_generic(dim, dim),
+            lu: OMatrix::<f64, D, D>::zeros_generic(dim, dim),
+            piv: OVector::<usize, D>::from_element_generic(dim, nalgebra::U1, 0),
+            time_invariant: sys.is_time_invariant(),
+            factored_h: None,
+            rejected_last: false,
+        }
+    }
+
+    /// Factor `I - h gamma J(t)` into `self.lu`.
+    fn factor<S: FirstOrderSystem<Dim = D>>(
+        &mut self,
+        sys: &S,
+        t: f64,
+        h: f64,
+        stats: &mut Stats,
+    ) -> Result<(), SolveError> {
+        sys.jacobian_inplace(t, &mut self.jac);
+        stats.jacobian_evals += 1;
+        let n = self.y.len();
+        let hg = h * GAMMA;
+        for j in 0..n {
+            for i in 0..n {
+                self.lu[(i, j)] = -hg * self.jac[(i, j)];
+            }
+            self.lu[(j, j)] += 1.0;
+        }
+        stats.factorizations += 1;
+        if lu_factor(&mut self.lu, &mut self.piv) {
+            Ok(())
+        } else {
+            self.factored_h = None;
+            Err(SolveError::SingularMatrix { time: t, step: h })
+        }
+    }
+}
+
+impl<S: FirstOrderSystem> Kernel<S> for Sdirk4<S::Dim>
+where
+    DefaultAllocator: Allocator<S::Dim> + Allocator<S::Dim, S::Dim>,
+{
+    fn step(&mut self, sys: &S, t_limit: f64, stats: &mut Stats) -> Result<bool, SolveError> {
+        let remaining = t_limit - self.t;
+        let mut h = self.h.min(self.h_max);
+        let last = h >= remaining * (1.0 - 1e-12);
+        if last {
+            h = remaining;
+        }
+        if h <= 16.0 * f64::EPSILON * self.t.abs().max(1.0) || !h.is_finite() {
+            return Err(SolveError::StepUnderflow {
+                time: self.t,
+                step: h,
+            });
+        }
+        let n = self.y.len();
+        for i in 0..5 {
+            let ti = self.t + C[i] * h;
+            for r in 0..n {
+                let mut s = 0.0;
+                for j in 0..i {
+                    s += A[i][j] * self.k[j][r];
+                }
+                self.e[r] = self.y[r] + h * s;
+            }
+            if !(self.time_invariant && self.factored_h == Some(h)) {
+                self.factor(sys, ti, h, stats)?;
+                if self.time_invariant {
+                    self.factored_h = Some(h);
+                }
+            }
+            sys.rhs_inplace(ti, &self.e, &mut self.k[i]);
+            stats.rhs_evals += 1;
+            if self.k[i].iter().any(|v| !v.is_finite()) {
+                return Err(SolveError::NonFinite {
+                    time: ti,
+                    steps: stats.steps,
+                });
+            }
+            lu_solve(&self.lu, &self.piv, &mut self.k[i]);
+        }
+        // e <- y_new (the last explicit part plus h gamma K_5), err <- estimate.
+        for r in 0..n {
+            let mut s = 0.0;
+            let mut d = 0.0;
+            for j in 0..5 {
+                s += B[j] * self.k[j][r];
+                d += (B[j] - BHAT[j]) * self.k[j][r];
+            }
+            self.e[r] = self.y[r] + h * s;
+            self.err[r] = h * d;
+        }
+        lu_solve(&self.lu, &self.piv, &mut self.err);
+        let norm = error_norm(&self.err, &self.y, &self.e, self.rtol, self.atol);
+        if !norm.is_finite() {
+            return Err(SolveError::NonFinite {
+                time: self.t + h,
+                steps: stats.steps,
+            });
+        }
+        let mut fac = (0.9 * norm.max(1e-10).powf(-0.25)).clamp(0.2, 5.0);
+        let accepted = norm <= 1.0;
+        if accepted {
+            self.t_prev = self.t;
+            self.y_prev.copy_from(&self.y);
+            self.f_prev.copy_from(&self.f);
+            self.y.copy_from(&self.e);
+            // Stiffly accurate and affine: K_5 = f(t + h, y_new) exactly.
+            self.f.copy_from(&self.k[4]);
+            self.t = if last { t_limit } else { self.t + h };
+            if self.rejected_last {
+                fac = fac.min(1.0);
+            }
+        } else {
+            fac = fac.min(1.0);
+        }
+        self.rejected_last = !accepted;
+        // Keep h (and the factors) when it would grow only a little.
+        if !(self.time_invariant && (1.0..1.2).contains(&fac)) {
+            self.h = h * fac;
+        } else {
+            self.h = h;
+        }
+        Ok(accepted)
+    }
+
+    fn t(&self) -> f64 {
+        self.t
+    }
+
+    fn t_prev(&self) -> f64 {
+        self.t_prev
+    }
+
+    fn y(&self) -> &OVector<f64, S::Dim> {
+        &self.y
+    }
+
+    fn interpolate(
+        &mut self,
+        _sys: &S,
+        t: f64,
+        out: &mut OVector<f64, S::Dim>,
+        _stats: &mut Stats,
+    ) -> Result<(), SolveError> {
+        hermite(
+            self.t_prev,
+            &self.y_prev,
+            &self.f_prev,
+            self.t,
+            &self.y,
+            &self.f,
+            t,
+            out,
+        );
+        Ok(())
+    }
+}
