@@ -80,7 +80,6 @@ pub enum Expr {
     /// | `dt_N(v)` | time derivative in the inertial frame N (`dt_A(v) + cross(w, v)`) |
     /// | `cross(a, b)`, `dot(a, b)` | vector products |
     /// | `phi(f, i)` | mode function `i` of field `f` (hand-stated partial velocities) |
-    /// | `at(f, p)` | `f` evaluated at the point `x = p` |
     Call {
         /// Function name.
         func: Name,

@@ -1019,6 +1019,14 @@ impl<'a> Checker<'a> {
                     return None;
                 }
                 let _ = self.limit(&args[1], true, "the point of `at`");
+                // The term table has no atom for a mode function at a fixed
+                // point inside an integrand; point masses and the tip outputs
+                // cover the uses so far.
+                self.error(
+                    Diagnostic::new("`at(f, p)` is not supported by the derivation yet", span)
+                        .with_label("point evaluation inside an expression")
+                        .with_help("use `point_mass m at p;` for a concentrated mass; tip outputs are generated"),
+                );
                 self.ty(&args[0], ctx)
             }
             "phi" => {
