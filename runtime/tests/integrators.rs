@@ -127,17 +127,91 @@ fn rk4_converges_with_order_four() {
 
 #[test]
 fn adaptive_methods_meet_tolerance() {
-    // Global error stays within a small multiple of the tolerance over ~1.6 periods.
+    // Global error at the (interpolated) output times stays within a small
+    // multiple of the tolerance over ~1.6 periods. Dopri5: measured 1.6e-8
+    // at tol 1e-8 (its 4th-order dense output is as good as its step ends).
+    // Dop853: measured 1.8e-10 at tol 1e-10; its 7th-order dense output runs
+    // ~3 tol against ~0.3 tol at step ends (see the next test), so 10 tol.
+    // (Through differential-equations 0.7.0 these were 2.5e-6 and 1e-6.)
     for (m, tol, bound) in [
-        (Method::Dopri5, 1e-8, 1e-5),
-        // differential-equations 0.7.0's DOP853 dense output is only about
-        // 4th-order (endpoint error 7e-12, interpolated 1e-6; see the report).
-        (Method::Dop853, 1e-10, 2e-6),
+        (Method::Dopri5, 1e-8, 1e-7),
+        (Method::Dop853, 1e-10, 1e-9),
         (Method::Sdirk4, 1e-8, 1e-6),
     ] {
         let (e, steps) = max_err_forced(m, tol, tol);
         println!("{m:?}: max error {e:e}, {steps} steps");
         assert!(e < bound, "{m:?}: {e}");
+    }
+}
+
+/// Worst error of `q` at step ends and at 9 interior points of every step,
+/// stepping `Forced` over [0, 10] at rtol = atol = `tol`.
+fn step_end_and_dense_errors(method: Method, tol: f64) -> (f64, f64) {
+    let y0 = SVector::<f64, 2>::new(1.0, 0.0);
+    let mut o = SolverOptions::with_method(method);
+    o.rtol = tol;
+    o.atol = tol;
+    let mut s = Stepper::new(&Forced, 0.0, &y0, 10.0, o).unwrap();
+    let mut out = y0;
+    let (mut at_ends, mut dense): (f64, f64) = (0.0, 0.0);
+    while s.step().unwrap() != StepStatus::Finished {
+        at_ends = at_ends.max((s.y()[0] - forced_exact(s.t())).abs());
+        for j in 1..10 {
+            let t = s.t_prev() + (s.t() - s.t_prev()) * j as f64 / 10.0;
+            s.interpolate(t, &mut out).unwrap();
+            dense = dense.max((out[0] - forced_exact(t)).abs());
+        }
+    }
+    (at_ends, dense)
+}
+
+#[test]
+fn dense_output_is_as_accurate_as_step_ends() {
+    // Measured dense / step-end ratios, tol 1e-6..1e-12: Dopri5 1.1-1.4,
+    // Dop853 5-12 (its interpolant is one order below its step: ~3 tol
+    // against ~0.3 tol). differential-equations 0.7.0 gave ratios of 40-370
+    // (Dopri5, cubic Hermite) and 900-33000 (Dop853, a wrong 7th-order term).
+    for (m, factor) in [(Method::Dopri5, 3.0), (Method::Dop853, 20.0)] {
+        for tol in [1e-6, 1e-8, 1e-10, 1e-12] {
+            let (at_ends, dense) = step_end_and_dense_errors(m, tol);
+            println!("{m:?} tol {tol:e}: step ends {at_ends:e}, dense {dense:e}");
+            assert!(
+                dense <= factor * at_ends,
+                "{m:?} tol {tol:e}: {dense:e} vs {at_ends:e}"
+            );
+            assert!(dense < 10.0 * tol, "{m:?} tol {tol:e}: {dense:e}");
+        }
+    }
+}
+
+#[test]
+fn dense_output_has_the_design_order() {
+    // One step of size h from t = 0 (loose tolerances, so it is accepted):
+    // the interpolant's local error is O(h^(p+1)) for an order-p dense
+    // output. Measured slopes: Dop853 8.0 (p = 7), Dopri5 6.0 (p = 4 by
+    // design; this linear problem gains one).
+    for (m, lo, hi) in [(Method::Dop853, 7.5, 8.5), (Method::Dopri5, 4.8, 6.5)] {
+        let dense_error = |h: f64| {
+            let y0 = SVector::<f64, 2>::new(1.0, 0.0);
+            let mut o = SolverOptions::with_method(m);
+            o.rtol = 1e3;
+            o.atol = 1e3;
+            o.h0 = Some(h);
+            let mut s = Stepper::new(&Forced, 0.0, &y0, 10.0, o).unwrap();
+            assert_eq!(s.step().unwrap(), StepStatus::Accepted);
+            assert_eq!(s.t(), h);
+            let mut out = y0;
+            (1..10)
+                .map(|j| {
+                    let t = h * j as f64 / 10.0;
+                    s.interpolate(t, &mut out).unwrap();
+                    (out[0] - forced_exact(t)).abs()
+                })
+                .fold(0.0, f64::max)
+        };
+        let slope = (dense_error(0.4) / dense_error(0.2)).log2();
+        println!("{m:?}: dense-output local error slope {slope}");
+        assert!((lo..hi).contains(&slope), "{m:?}: slope {slope}");
     }
 }
 
@@ -200,7 +274,7 @@ fn stiff_method_takes_far_fewer_steps_than_dopri5() {
     o.method = Method::Dopri5;
     let expl = solve(&sys, 0.0, &y0, &times, &o).unwrap();
     println!("sdirk4 {:?}\ndopri5 {:?}", stiff.stats, expl.stats);
-    // Measured: 238 vs 997 steps (the fast transient must be resolved at first).
+    // Measured: 238 vs 850 steps (the fast transient must be resolved at first).
     assert!(stiff.stats.steps * 3 < expl.stats.steps);
     for (t, y) in stiff.times.iter().zip(&stiff.states) {
         // rtol 1e-6: global error below 1e-4 on a unit amplitude.
@@ -412,8 +486,9 @@ fn stepper_api_steps_and_interpolates() {
                 accepted += 1;
                 let tm = 0.5 * (s.t_prev() + s.t());
                 s.interpolate(tm, &mut out).unwrap();
-                // DOP853's 7th-order dense output at rtol 1e-8: 1e-6 absolute.
-                assert_abs_diff_eq!(out[0], forced_exact(tm), epsilon = 1e-6);
+                // DOP853's 7th-order dense output at the default rtol 1e-8,
+                // atol 1e-10: ~3e-8 measured, 2e-7 allowed.
+                assert_abs_diff_eq!(out[0], forced_exact(tm), epsilon = 2e-7);
             }
             StepStatus::Rejected => {}
         }

@@ -4,30 +4,34 @@
 //! | [`Method`] | kind | where it comes from |
 //! |---|---|---|
 //! | [`Method::Rk4`] | classical RK4, fixed step (the seed paper's method) | here |
-//! | [`Method::Dopri5`] | Dormand-Prince 5(4), adaptive, 4th-order dense output | `differential-equations` 0.7.0 |
-//! | [`Method::Dop853`] | Dormand-Prince 8(5,3), adaptive, 7th-order dense output | `differential-equations` 0.7.0 |
+//! | [`Method::Dopri5`] | Dormand-Prince 5(4), adaptive, 4th-order dense output | here (after Hairer's `dopri5.f`) |
+//! | [`Method::Dop853`] | Dormand-Prince 8(5,3), adaptive, 7th-order dense output | here (after Hairer's `dop853.f`) |
 //! | [`Method::Sdirk4`] | L-stable, stiffly accurate SDIRK of order 4 (Hairer-Wanner), adaptive | here |
 //! | [`Method::Exact`] | matrix-exponential propagator, time-invariant systems only | here (nalgebra `exp`) |
 //!
-//! **Why this split.** `differential-equations` 0.7.0 was evaluated with a
-//! probe: its explicit Dormand-Prince methods take nalgebra `SVector` states,
-//! keep stages inline (`[Y; I]`), offer a step-by-step API and true dense
-//! output, and a counting allocator measured zero heap allocations per step
-//! and per interpolation. They are used, behind the crate-private `Kernel`
-//! trait (file `dormand_prince.rs`), so an API break stays in one file. Its
-//! implicit methods were not used: their Jacobian is the crate's own
-//! heap-backed row-major `Matrix` (a copy per evaluation), and their Newton
-//! iteration cannot exploit what our systems guarantee, that `f` is affine in
-//! `y` with the exact Jacobian at hand. [`Method::Sdirk4`] does: each stage is
-//! one linear solve, `k_i = (I - h gamma J(t_i))^-1 f(t_i, E_i)`, exact for
+//! **Why everything is here.** `differential-equations` 0.7.0 was evaluated
+//! and, for a while, used for the explicit Dormand-Prince methods. Its step
+//! ends are right but its dense output is not (DOP853's 7th-order term is
+//! evaluated at `1 - s` instead of `s`; DOPRI5's 4th-order coefficient row is
+//! never read, leaving cubic Hermite), in private code, and output times are
+//! served by dense output. So both methods are implemented here, following
+//! Hairer's reference codes (`dormand_prince.rs` says more). Its implicit
+//! methods were never used: their Jacobian is the crate's own heap-backed
+//! row-major `Matrix` (a copy per evaluation), and their Newton iteration
+//! cannot exploit what our systems guarantee, that `f` is affine in `y` with
+//! the exact Jacobian at hand. [`Method::Sdirk4`] does: each stage is one
+//! linear solve, `k_i = (I - h gamma J(t_i))^-1 f(t_i, E_i)`, exact for
 //! `y' = A(t) y + b(t)`, with the LU factors reused across stages and steps
 //! when the system is time-invariant. RK4 is a few lines, and owning it lets
-//! it check its stability limit. No stepping code allocates for fixed-size
-//! states (see `tests/no_alloc.rs`); LU factorization is hand-written on
+//! it check its stability limit. No stepping or interpolation code allocates
+//! for fixed-size states (see `tests/no_alloc.rs`): stages are fixed arrays
+//! of vectors allocated at setup. LU factorization is hand-written on
 //! nalgebra storage so that no extra trait bounds leak into this API.
 //!
 //! Integration runs forward in time (`t_end >= t0`).
 
+mod dop853;
+mod dopri5;
 mod dormand_prince;
 mod exact;
 mod linalg;
@@ -462,12 +466,8 @@ where
                 }
                 Box::new(rk4::Rk4::new(system, t0, y0, step))
             }
-            Method::Dopri5 => Box::new(dormand_prince::DormandPrince::dopri5(
-                system, t0, y0, t_end, &options,
-            )?),
-            Method::Dop853 => Box::new(dormand_prince::DormandPrince::dop853(
-                system, t0, y0, t_end, &options,
-            )?),
+            Method::Dopri5 => Box::new(dopri5::Dopri5::new(system, t0, y0, t_end, &options)?),
+            Method::Dop853 => Box::new(dop853::Dop853::new(system, t0, y0, t_end, &options)?),
             Method::Sdirk4 => Box::new(sdirk4::Sdirk4::new(system, t0, y0, t_end, &options)),
             Method::Exact => {
                 if !system.is_time_invariant() {
