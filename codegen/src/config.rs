@@ -76,7 +76,7 @@ pub enum GenerateError {
     )]
     NoModel,
     /// The model could not be derived.
-    #[error("cannot derive the model: {0}")]
+    #[error(transparent)]
     Derive(#[from] crate::Error),
     /// No mode counts were given.
     #[error(
@@ -115,20 +115,20 @@ pub enum GenerateError {
     #[error(transparent)]
     Specialize(#[from] SpecializeError),
     /// Baked kernels could not be evaluated.
-    #[error("scene `{scene}`: cannot evaluate the kernels: {source}")]
+    #[error("scene `{scene}`: cannot evaluate the kernels: {cause}")]
     Assemble {
         /// Scene.
         scene: String,
-        /// Cause.
-        source: GenericError,
+        /// Cause (its message is part of this one's).
+        cause: GenericError,
     },
     /// Emission failed.
-    #[error("scene `{scene}`: {source}")]
+    #[error("scene `{scene}`: {cause}")]
     Emit {
         /// Scene.
         scene: String,
-        /// Cause.
-        source: EmitError,
+        /// Cause (its message is part of this one's).
+        cause: EmitError,
     },
     /// `OUT_DIR` is not set and no `.out_dir(..)` was given.
     #[error("OUT_DIR is not set (not running inside a build script?): call `.out_dir(path)`")]
@@ -435,9 +435,9 @@ impl Config {
                         quadrature: self.quadrature,
                         ..Parameters::default()
                     };
-                    let err = |source| GenerateError::Assemble {
+                    let err = |cause| GenerateError::Assemble {
                         scene: scene.name.clone(),
-                        source,
+                        cause,
                     };
                     let terms = term_matrices(&spec.system, &params).map_err(err)?;
                     let outputs = output_matrices(&spec.system, &params).map_err(err)?;
@@ -458,9 +458,9 @@ impl Config {
                     },
                 ),
             }
-            .map_err(|source| GenerateError::Emit {
+            .map_err(|cause| GenerateError::Emit {
                 scene: scene.name.clone(),
-                source,
+                cause,
             })?;
             items.extend(emitted.tokens);
             kernels.push(emitted.summary);
@@ -506,21 +506,21 @@ impl Config {
             ));
         }
         let version = self.header_version.then_some(env!("CARGO_PKG_VERSION"));
-        let body = render_file(None, &[], items.clone()).map_err(|source| GenerateError::Emit {
+        let body = render_file(None, &[], items.clone()).map_err(|cause| GenerateError::Emit {
             scene: scenes
                 .iter()
                 .map(|s| s.name.as_str())
                 .collect::<Vec<_>>()
                 .join(", "),
-            source,
+            cause,
         })?;
         info.push(format!(
             "content hash: fnv1a {:016x}",
             fnv1a(body.as_bytes())
         ));
-        let code = render_file(version, &info, items).map_err(|source| GenerateError::Emit {
+        let code = render_file(version, &info, items).map_err(|cause| GenerateError::Emit {
             scene: String::new(),
-            source,
+            cause,
         })?;
         let name = self.out_name.clone().unwrap_or_else(|| sys.model.clone());
         Ok(Generated {
@@ -549,14 +549,14 @@ impl Config {
             Ok(g) => g,
             Err(GenerateError::Emit {
                 scene,
-                source: EmitError::Unparsable { message, tokens },
+                cause: EmitError::Unparsable { message, tokens },
             }) => {
                 let name = self.out_name.clone().unwrap_or_else(|| "kernels".into());
                 let path = dir.join(format!("{name}.unformatted.rs"));
                 let _ = std::fs::write(&path, &tokens);
                 return Err(GenerateError::Emit {
                     scene,
-                    source: EmitError::Unparsable {
+                    cause: EmitError::Unparsable {
                         message: format!("{message} (raw tokens written to {})", path.display()),
                         tokens,
                     },

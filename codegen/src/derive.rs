@@ -401,6 +401,15 @@ fn field_sum(f: u16) -> Expr {
     }])
 }
 
+fn overflow_error(span: Span) -> DeriveError {
+    DeriveError {
+        message: "a coefficient of the derivation is too large for exact rational arithmetic \
+                  (128-bit): rescale the constants or literals of this body"
+            .into(),
+        span,
+    }
+}
+
 /// Lower and derive a checked model.
 ///
 /// # Errors
@@ -467,10 +476,23 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
     }
     let mut lw = Lowerer { env, fields, model };
 
+    // Exact coefficients that overflow are reported at the item whose
+    // lowering overflowed (see `sym::take_overflow`).
+    let _ = crate::sym::take_overflow();
     macro_rules! try_or_push {
         ($e:expr, $default:expr) => {
+            try_or_push!($e, $default, model.body.name.span)
+        };
+        ($e:expr, $default:expr, $span:expr) => {
             match $e {
-                Ok(v) => v,
+                Ok(v) => {
+                    if crate::sym::take_overflow() {
+                        errors.push(overflow_error($span));
+                        $default
+                    } else {
+                        v
+                    }
+                }
                 Err(e) => {
                     errors.push(e);
                     $default
@@ -480,17 +502,25 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
     }
 
     for l in &model.body.lets {
-        let value = try_or_push!(lw.lower(&l.value), Value::Scalar(Expr::zero()));
+        let value = try_or_push!(
+            lw.lower(&l.value),
+            Value::Scalar(Expr::zero()),
+            l.value.span()
+        );
         lw.env.insert(l.name.text.clone(), value);
     }
-    let upper = try_or_push!(lw.scalar(&model.body.upper), Expr::zero());
+    let upper = try_or_push!(
+        lw.scalar(&model.body.upper),
+        Expr::zero(),
+        model.body.upper.span()
+    );
     let density = match &model.body.density {
-        Some(d) => try_or_push!(lw.scalar(d), Expr::one()),
+        Some(d) => try_or_push!(lw.scalar(d), Expr::one(), (d).span()),
         None => Expr::one(),
     };
     let (u, u_name) = match &model.body.displacement {
         Some(d) => {
-            let u = try_or_push!(lw.vector(&d.value), Vector::zero());
+            let u = try_or_push!(lw.vector(&d.value), Vector::zero(), d.value.span());
             lw.env.insert(d.name.text.clone(), Value::Vector(u.clone()));
             (u, d.name.text.clone())
         }
@@ -499,7 +529,7 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
     names.displacement = u_name;
     let r = match &model.body.position {
         Some(p) => {
-            let r = try_or_push!(lw.vector(&p.value), Vector::zero());
+            let r = try_or_push!(lw.vector(&p.value), Vector::zero(), p.value.span());
             lw.env.insert(p.name.text.clone(), Value::Vector(r.clone()));
             r
         }
@@ -522,17 +552,17 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
     }
 
     let velocity = match &model.body.velocity {
-        Some(Velocity::Given(e)) => try_or_push!(lw.vector(e), Vector::zero()),
+        Some(Velocity::Given(e)) => try_or_push!(lw.vector(e), Vector::zero(), (e).span()),
         Some(Velocity::Auto(_)) | None => v.add(&w.cross(&r.add(&u))).add(&u.d_time_a()),
     };
     let strain_energy = match &model.body.strain_energy {
-        Some(e) => try_or_push!(lw.scalar(e), Expr::zero()),
+        Some(e) => try_or_push!(lw.scalar(e), Expr::zero(), (e).span()),
         None => Expr::zero(),
     };
     let mut point_masses = Vec::new();
     for pm in &model.body.point_masses {
-        let m = try_or_push!(lw.scalar(&pm.mass), Expr::zero());
-        let at = try_or_push!(lw.scalar(&pm.at), Expr::zero());
+        let m = try_or_push!(lw.scalar(&pm.mass), Expr::zero(), pm.mass.span());
+        let at = try_or_push!(lw.scalar(&pm.at), Expr::zero(), pm.at.span());
         point_masses.push((m, at));
     }
 
@@ -544,7 +574,7 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
 
     let mut hand = Vec::new();
     for h in &model.body.hand_stated {
-        let stated = try_or_push!(lw.vector(&h.value), Vector::zero());
+        let stated = try_or_push!(lw.vector(&h.value), Vector::zero(), h.value.span());
         let stated = stated.truncate(1);
         let (what, slot): (String, &mut Vector) = match &h.target {
             HandTarget::PartialVelocity(n) => match lw.fields.get(&n.text) {
@@ -600,6 +630,9 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
         equations.push(parts);
     }
 
+    if crate::sym::take_overflow() {
+        errors.push(overflow_error(model.body.name.span));
+    }
     if !errors.is_empty() {
         return Err(errors);
     }

@@ -59,7 +59,7 @@ pub enum EmitError {
     },
     /// Nothing is left to integrate.
     #[error(
-        "scene `{scene}` of model `{model}` leaves no degree of freedom (every field was dropped); \
+        "no degree of freedom is left (every field of model `{model}` was dropped for scene `{scene}`); \
          check the wanted outputs and the initially nonzero fields"
     )]
     Empty {
@@ -193,6 +193,24 @@ struct Group {
     slots: BTreeMap<Slot, Vec<Contribution>>,
     /// Baked: dense values per (slot, params) part, zero parts removed.
     parts: BTreeMap<Slot, Vec<(Factors, Vec<f64>)>>,
+}
+
+/// How one half (`q` or `qdot` columns) of a group's `A_g` is applied.
+#[derive(Clone, Debug)]
+enum HalfLayout {
+    /// One `gemv` over the whole half.
+    Dense,
+    /// Block by block: `(row field, column field)`.
+    Blocks(Vec<(usize, usize)>),
+}
+
+/// How a group's `A_g` is applied.
+#[derive(Clone, Debug)]
+enum BlockLayout {
+    /// One `gemv` over `[q; qdot]`.
+    Dense,
+    /// Per half (absent, dense or blockwise).
+    Halves([Option<HalfLayout>; 2]),
 }
 
 #[derive(Clone, Debug)]
@@ -626,6 +644,62 @@ impl<'s> Plan<'s> {
         (quote!(#(#binds)*), coeffs, true)
     }
 
+    /// Connected components of the fields under mass coupling.
+    fn mass_components(&self) -> Vec<usize> {
+        let nf = self.counts.len();
+        let mut comp: Vec<usize> = (0..nf).collect();
+        fn root(c: &mut [usize], mut k: usize) -> usize {
+            while c[k] != k {
+                c[k] = c[c[k]];
+                k = c[k];
+            }
+            k
+        }
+        for m in &self.mass {
+            if let Some(b) = m.col {
+                let (ra, rb) = (root(&mut comp, m.row), root(&mut comp, b));
+                comp[ra] = rb;
+            }
+        }
+        (0..nf).map(|k| root(&mut comp, k)).collect()
+    }
+
+    /// Which blocks of `A_g` (rows: fields; columns: `q` then `qdot` fields)
+    /// can be nonzero, and how to apply them.
+    fn block_layout(&self, g: &Group, comps: &[usize]) -> BlockLayout {
+        let nf = self.counts.len();
+        let n = self.n;
+        let mut halves: [Option<HalfLayout>; 2] = [None, None];
+        let mut nnz_total = 0;
+        for (h, slot) in [Slot::K, Slot::G].into_iter().enumerate() {
+            if !self.has(g, slot) {
+                continue;
+            }
+            let mut blocks = BTreeSet::new();
+            for c in g.slots.get(&slot).into_iter().flatten() {
+                let Some(b) = c.col else { continue };
+                for a in (0..nf).filter(|a| comps[*a] == comps[c.row]) {
+                    blocks.insert((a, b));
+                }
+            }
+            let nnz: usize = blocks
+                .iter()
+                .map(|(a, b)| self.counts[*a] * self.counts[*b])
+                .sum();
+            nnz_total += nnz;
+            halves[h] = Some(if 4 * nnz >= 3 * n * n {
+                HalfLayout::Dense
+            } else {
+                HalfLayout::Blocks(blocks.into_iter().collect())
+            });
+        }
+        if 4 * nnz_total >= 3 * 2 * n * n {
+            BlockLayout::Dense
+        } else {
+            BlockLayout::Halves(halves)
+        }
+    }
+
     fn time_invariant(&self) -> bool {
         self.live_groups().iter().all(|g| g.varying.is_empty())
     }
@@ -1015,61 +1089,92 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
     // ---- rhs, jacobian, physical matrices -----------------------------------
     let (prelude, coeffs, uses_t) = plan.motion_prelude(&groups);
     let t_arg = if uses_t { quote!(t) } else { quote!(_t) };
+    // Block structure: `A_g = -M^-1 [K_g G_g]` is nonzero only in the rows
+    // of the mass components that `K_g`, `G_g` touch, so sparse groups are
+    // applied block by block (each nonzero entry used once), dense halves
+    // with one `gemv`.
+    let comps = plan.mass_components();
     let mut rhs = Vec::new();
+    let mut jac = Vec::new();
+    let mut rhs_binds = Vec::new();
+    let mut jac_binds = Vec::new();
     let init_b = if has_b_const {
         plan.acc("B_CONST")
     } else {
         quote!(<#vec_n>::zeros())
     };
-    let skip_const_a = !has_b_const && has_a_const;
-    if skip_const_a {
-        let a = plan.acc("A_CONST");
-        rhs.push(quote!(let mut qdd: #vec_n = #a * y;));
-    } else {
-        rhs.push(quote!(let mut qdd: #vec_n = #init_b;));
-    }
-    let mut jac = Vec::new();
+    let mut first_dense_const = false;
     for (g, c) in groups.iter().zip(&coeffs) {
         let sfx = plan.suffix(&g.varying);
-        let has_a = plan.has(g, Slot::K) || plan.has(g, Slot::G);
-        let a = plan.acc(&format!("A_{sfx}"));
-        let b = plan.acc(&format!("B_{sfx}"));
-        match c {
-            None => {
-                if has_a {
-                    if !skip_const_a {
-                        rhs.push(quote!(qdd.gemv(1.0, &#a, y, 1.0);));
+        if plan.has(g, Slot::K) || plan.has(g, Slot::G) {
+            let a = plan.acc(&format!("A_{sfx}"));
+            let aref = format_ident!("a_{}", sfx.to_lowercase());
+            rhs_binds.push(quote!(let #aref = &#a;));
+            jac_binds.push(quote!(let #aref = &#a;));
+            let coef = c.clone().unwrap_or_else(|| quote!(1.0));
+            let scaled = |e: TokenStream| match c {
+                Some(c) => quote!(#e * #c),
+                None => e,
+            };
+            // The Jacobian is assembled densely (it is not evaluated per stage).
+            let e = scaled(quote!(#aref));
+            jac.push(quote!(lower += #e;));
+            let layout = plan.block_layout(g, &comps);
+            match layout {
+                BlockLayout::Dense => {
+                    if c.is_none() && !has_b_const && rhs.is_empty() {
+                        first_dense_const = true;
+                        rhs.push(quote!(let mut qdd: #vec_n = #aref * y;));
+                    } else {
+                        rhs.push(quote!(qdd.gemv(#coef, #aref, y, 1.0);));
                     }
-                    jac.push(quote!(lower += &#a;));
                 }
-            }
-            Some(c) => {
-                if has_a {
-                    rhs.push(quote!(qdd.gemv(#c, &#a, y, 1.0);));
-                    jac.push(quote!(lower.zip_apply(&#a, |l, a| {
-                        *l += #c * a;
-                    });));
-                }
-                if plan.has(g, Slot::F) {
-                    rhs.push(quote!(qdd.axpy(#c, &#b, 1.0);));
+                BlockLayout::Halves(halves) => {
+                    for (h, blocks) in halves.iter().enumerate() {
+                        let hoff = usize_lit(h * n);
+                        match blocks {
+                            None => {}
+                            Some(HalfLayout::Dense) => {
+                                rhs.push(quote!(qdd.gemv(#coef, &#aref.fixed_columns::<#n_l>(#hoff), &y.fixed_rows::<#n_l>(#hoff), 1.0);));
+                            }
+                            Some(HalfLayout::Blocks(bl)) => {
+                                for &(a, b) in bl {
+                                    let (ra, na) =
+                                        (usize_lit(plan.offsets[a]), usize_lit(plan.counts[a]));
+                                    let (cb, nb) = (
+                                        usize_lit(h * n + plan.offsets[b]),
+                                        usize_lit(plan.counts[b]),
+                                    );
+                                    rhs.push(quote!(qdd.fixed_rows_mut::<#na>(#ra).gemv(#coef, &#aref.fixed_view::<#na, #nb>(#ra, #cb), &y.fixed_rows::<#nb>(#cb), 1.0);));
+                                }
+                            }
+                        }
+                    }
                 }
             }
         }
+        if let Some(c) = c
+            && plan.has(g, Slot::F)
+        {
+            let b = plan.acc(&format!("B_{sfx}"));
+            rhs.push(quote!(qdd.axpy(#c, &#b, 1.0);));
+        }
     }
+    if !first_dense_const {
+        rhs.insert(0, quote!(let mut qdd: #vec_n = #init_b;));
+    }
+    if rhs.len() == 1 {
+        // Nothing accumulates: bind immutably.
+        let r = rhs[0].to_string().replacen("let mut qdd", "let qdd", 1);
+        rhs[0] = r.parse().unwrap_or_default();
+    }
+    let rhs = [rhs_binds, rhs].concat();
+    let jac = [jac_binds, jac].concat();
     let lower_decl = if jac.is_empty() {
         quote!()
     } else {
         quote!(let mut lower = jac.fixed_view_mut::<#n_l, #nn_l>(#n_l, 0);)
     };
-    if rhs.len() == 1 {
-        // Nothing accumulates: bind immutably.
-        rhs[0] = if skip_const_a {
-            let a = plan.acc("A_CONST");
-            quote!(let qdd: #vec_n = #a * y;)
-        } else {
-            quote!(let qdd: #vec_n = #init_b;)
-        };
-    }
     let a_groups: Vec<&Group> = groups
         .iter()
         .copied()
@@ -1098,19 +1203,27 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
             .collect();
         let (pre, cs, uses) = plan.motion_prelude(&gs);
         let targ = if uses { quote!(t) } else { quote!(_t) };
-        let mut init = quote!(<#ty_m>::zeros());
-        let mut adds = Vec::new();
+        let mut init = None;
+        let mut terms = Vec::new();
         for (g, c) in gs.iter().zip(&cs) {
             let m = plan.acc(&format!("{}_{}", slot.prefix(), plan.suffix(&g.varying)));
             match c {
-                None => init = m,
-                Some(c) => adds.push(quote!(out.zip_apply(&#m, |o, v| {
-                    *o += #c * v;
-                });)),
+                None => init = Some(m),
+                Some(c) => terms.push(quote!(#m * #c)),
             }
         }
+        // Start from the constant part, else from the first varying one.
+        let init = match init {
+            Some(i) => i,
+            None if terms.is_empty() => quote!(<#ty_m>::zeros()),
+            None => terms.remove(0),
+        };
+        let adds: Vec<TokenStream> = terms.iter().map(|t| quote!(out += #t;)).collect();
         let body = if adds.is_empty() {
-            quote!(#init)
+            quote! {
+                #pre
+                #init
+            }
         } else {
             quote! {
                 #pre

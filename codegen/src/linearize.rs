@@ -489,6 +489,7 @@ fn max_derivatives(eqs: &[EquationFamily], outs: &[Output], field: &str) -> u8 {
 /// A message when a term cannot be represented (a description whose
 /// equations are not linearizable into the table's form).
 pub fn linearize(k: &Kinematics) -> Result<DerivedSystem, String> {
+    let _ = crate::sym::take_overflow();
     let upper = weight_of(&k.upper, &k.names)
         .ok_or("the domain's upper end must be an expression of constants")?;
     let mut equations = Vec::new();
@@ -499,6 +500,12 @@ pub fn linearize(k: &Kinematics) -> Result<DerivedSystem, String> {
         });
     }
     let outputs = outputs(k)?;
+    if crate::sym::take_overflow() {
+        return Err(
+            "a coefficient of the equations is too large for exact rational arithmetic (128-bit)"
+                .into(),
+        );
+    }
     let fields = k
         .names
         .fields

@@ -19,3 +19,4 @@ pub mod system;
 
 /// The nalgebra version the generated kernels are written against.
 pub use nalgebra;
+pub mod frequencies;

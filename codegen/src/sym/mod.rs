@@ -26,10 +26,12 @@
 //! Expressions are truncated at [`MAX_ORDER`] in the generalized coordinates:
 //! the linearized equations need no more (see `linearize`).
 
+mod eval;
 mod expr;
 mod rational;
 mod vector;
 
+pub use eval::{Env, EvalError, Evaluator};
 pub use expr::{Atom, Expr, Idx, Integral, MAX_ORDER, Monomial};
-pub use rational::Q;
+pub use rational::{Q, take_overflow};
 pub use vector::Vector;

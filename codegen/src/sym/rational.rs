@@ -5,6 +5,7 @@
 //! bignum stack the generator does not need; `i128` with overflow checks
 //! covers every coefficient a beam derivation produces.
 
+use std::cell::Cell;
 use std::cmp::Ordering;
 use std::fmt;
 use std::ops::{Add, Mul, Neg, Sub};
@@ -14,6 +15,24 @@ use std::ops::{Add, Mul, Neg, Sub};
 pub struct Q {
     num: i128,
     den: i128,
+}
+
+thread_local! {
+    static OVERFLOWED: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Whether an exact coefficient overflowed `i128` since the last call, and
+/// reset the flag. Arithmetic that overflows yields zero and sets the flag,
+/// so the phase that started it can report a located error instead of
+/// silently deriving wrong equations (or panicking).
+#[must_use]
+pub fn take_overflow() -> bool {
+    OVERFLOWED.with(|c| c.replace(false))
+}
+
+fn overflowed() -> Q {
+    OVERFLOWED.with(|c| c.set(true));
+    Q::ZERO
 }
 
 fn gcd(mut a: i128, mut b: i128) -> i128 {
@@ -42,6 +61,9 @@ impl Q {
     #[must_use]
     pub fn new(num: i128, den: i128) -> Q {
         assert!(den != 0, "rational with zero denominator");
+        if num == i128::MIN || den == i128::MIN {
+            return overflowed();
+        }
         let g = gcd(num, den).max(1);
         let s = if den < 0 { -1 } else { 1 };
         Q {
@@ -115,24 +137,39 @@ impl Q {
             return self.abs();
         }
         let n = gcd(self.num, other.num);
-        let d = self.den / gcd(self.den, other.den) * other.den;
-        Q::new(n, d)
+        match (self.den / gcd(self.den, other.den)).checked_mul(other.den) {
+            Some(d) => Q::new(n, d),
+            None => overflowed(),
+        }
     }
 
     /// Convert to the term table's rational.
     #[must_use]
     pub fn to_ir(self) -> kanegen_runtime::ir::Rational {
-        kanegen_runtime::ir::Rational::new(
-            i64::try_from(self.num).unwrap_or(i64::MAX),
-            i64::try_from(self.den).unwrap_or(i64::MAX),
-        )
+        match (i64::try_from(self.num), i64::try_from(self.den)) {
+            (Ok(n), Ok(d)) => kanegen_runtime::ir::Rational::new(n, d),
+            _ => {
+                overflowed();
+                kanegen_runtime::ir::Rational::ZERO
+            }
+        }
     }
 }
 
 impl Add for Q {
     type Output = Q;
     fn add(self, o: Q) -> Q {
-        Q::new(self.num * o.den + o.num * self.den, self.den * o.den)
+        let g = gcd(self.den, o.den).max(1);
+        let (a, b) = (self.den / g, o.den / g);
+        let num = self
+            .num
+            .checked_mul(b)
+            .zip(o.num.checked_mul(a))
+            .and_then(|(x, y)| x.checked_add(y));
+        match (num, self.den.checked_mul(b)) {
+            (Some(n), Some(d)) => Q::new(n, d),
+            _ => overflowed(),
+        }
     }
 }
 
@@ -146,16 +183,25 @@ impl Sub for Q {
 impl Mul for Q {
     type Output = Q;
     fn mul(self, o: Q) -> Q {
-        Q::new(self.num * o.num, self.den * o.den)
+        // Cross-reduce first so that products stay as small as they can.
+        let g1 = gcd(self.num, o.den).max(1);
+        let g2 = gcd(o.num, self.den).max(1);
+        match (
+            (self.num / g1).checked_mul(o.num / g2),
+            (self.den / g2).checked_mul(o.den / g1),
+        ) {
+            (Some(n), Some(d)) => Q::new(n, d),
+            _ => overflowed(),
+        }
     }
 }
 
 impl Neg for Q {
     type Output = Q;
     fn neg(self) -> Q {
-        Q {
-            num: -self.num,
-            den: self.den,
+        match self.num.checked_neg() {
+            Some(num) => Q { num, den: self.den },
+            None => overflowed(),
         }
     }
 }
@@ -168,7 +214,13 @@ impl PartialOrd for Q {
 
 impl Ord for Q {
     fn cmp(&self, other: &Self) -> Ordering {
-        (self.num * other.den).cmp(&(other.num * self.den))
+        match (
+            self.num.checked_mul(other.den),
+            other.num.checked_mul(self.den),
+        ) {
+            (Some(a), Some(b)) => a.cmp(&b),
+            _ => self.to_f64().total_cmp(&other.to_f64()),
+        }
     }
 }
 

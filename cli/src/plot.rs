@@ -1,0 +1,248 @@
+//! Plots in the style of the seed paper's Figs. 3-7: tip transverse
+//! displacement against time, CL dashed, HDV solid, as PNG and SVG.
+//!
+//! Text is drawn with DejaVu Sans, embedded in the binary (Bitstream Vera /
+//! DejaVu licence, which permits bundling; see `cli/assets/`), so no system
+//! font or fontconfig is needed.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+use std::path::Path;
+use std::sync::Once;
+
+use crate::atomic::AtomicPath;
+
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+fn register_font() {
+    REGISTER.call_once(|| {
+        // The embedded font is valid; a failure here would be a build error
+        // in spirit, and text would then fail to draw with a clear message.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+/// One curve.
+#[derive(Clone, Debug)]
+pub struct Curve<'a> {
+    /// Legend text.
+    pub label: String,
+    /// Times, s.
+    pub times: &'a [f64],
+    /// Values, m.
+    pub values: &'a [f64],
+    /// Dashed (CL) or solid (HDV).
+    pub dashed: bool,
+    /// Colour slot (0 = first transverse direction, 1 = second).
+    pub colour: usize,
+}
+
+/// A whole figure.
+#[derive(Clone, Debug)]
+pub struct Figure<'a> {
+    /// Title above the plot.
+    pub title: String,
+    /// Curves to draw.
+    pub curves: Vec<Curve<'a>>,
+    /// Time axis end, s.
+    pub t_end: f64,
+    /// Half-height of the displacement axis, m (curves leaving it are cut
+    /// where they cross it).
+    pub y_limit: f64,
+    /// An optional note drawn in the plot (e.g. where CL diverged).
+    pub note: Option<String>,
+}
+
+const COLOURS: [RGBColor; 3] = [
+    RGBColor(0, 90, 181),
+    RGBColor(200, 50, 40),
+    RGBColor(20, 140, 60),
+];
+
+/// Write the figure as PNG (`stem.png`) and SVG (`stem.svg`), each
+/// atomically.
+///
+/// # Errors
+/// A message naming the file that could not be drawn or written.
+pub fn write_png_and_svg(fig: &Figure<'_>, stem: &Path) -> Result<(), String> {
+    register_font();
+    let size = (1000, 600);
+
+    let png = stem.with_extension("png");
+    let tmp = AtomicPath::new(&png);
+    {
+        let root = BitMapBackend::new(tmp.path(), size).into_drawing_area();
+        draw(&root, fig).map_err(|e| format!("{}: cannot draw: {e}", png.display()))?;
+        root.present()
+            .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
+    }
+    tmp.commit()
+        .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
+
+    let svg_path = stem.with_extension("svg");
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        draw(&root, fig).map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
+        root.present()
+            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
+    }
+    crate::atomic::write(&svg_path, svg.as_bytes())
+        .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
+}
+
+/// Cut a polyline where it leaves `|y| <= limit`: the points inside, with the
+/// crossing point interpolated, in pieces.
+fn clip(times: &[f64], values: &[f64], limit: f64) -> Vec<Vec<(f64, f64)>> {
+    let mut pieces = Vec::new();
+    let mut cur: Vec<(f64, f64)> = Vec::new();
+    let inside = |v: f64| v.is_finite() && v.abs() <= limit;
+    for k in 0..times.len().min(values.len()) {
+        let (t, v) = (times[k], values[k]);
+        if inside(v) {
+            if cur.is_empty() && k > 0 && values[k - 1].is_finite() {
+                let (t0, v0) = (times[k - 1], values[k - 1]);
+                let edge = limit.copysign(v0);
+                cur.push((t0 + (t - t0) * (edge - v0) / (v - v0), edge));
+            }
+            cur.push((t, v));
+        } else {
+            if !cur.is_empty() && v.is_finite() {
+                let (t0, v0) = *cur.last().expect("nonempty");
+                let edge = limit.copysign(v);
+                cur.push((t0 + (t - t0) * (edge - v0) / (v - v0), edge));
+            }
+            if cur.len() > 1 {
+                pieces.push(std::mem::take(&mut cur));
+            }
+            cur.clear();
+        }
+    }
+    if cur.len() > 1 {
+        pieces.push(cur);
+    }
+    pieces
+}
+
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &Figure<'_>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let lim = if fig.y_limit.is_finite() && fig.y_limit > 0.0 {
+        fig.y_limit
+    } else {
+        1.0
+    };
+    let mut chart = ChartBuilder::on(root)
+        .caption(&fig.title, ("sans-serif", 24))
+        .margin(16)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..fig.t_end, -lim..lim)?;
+    chart
+        .configure_mesh()
+        .x_desc("time t (s)")
+        .y_desc("tip transverse displacement (m)")
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+
+    for c in &fig.curves {
+        let colour = COLOURS[(2 * c.colour + usize::from(c.dashed)) % COLOURS.len()];
+        let style = colour.stroke_width(2);
+        let mut first = true;
+        for piece in clip(c.times, c.values, lim) {
+            let series = if c.dashed {
+                chart.draw_series(DashedLineSeries::new(piece, 8, 5, style))?
+            } else {
+                chart.draw_series(LineSeries::new(piece, style))?
+            };
+            if first {
+                let dashed = c.dashed;
+                series.label(c.label.clone()).legend(move |(x, y)| {
+                    let (dash, gap) = if dashed { (6, 4) } else { (30, 1) };
+                    plotters::element::DashedPathElement::new(
+                        vec![(x, y), (x + 24, y)],
+                        dash,
+                        gap,
+                        style,
+                    )
+                });
+                first = false;
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(("sans-serif", 16))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    if let Some(note) = &fig.note {
+        let (w, h) = root.dim_in_pixel();
+        root.draw(&Text::new(
+            note.clone(),
+            (w as i32 - 460, h as i32 - 100),
+            ("sans-serif", 16).into_font().color(&BLACK),
+        ))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_png_and_svg() {
+        let dir = std::env::temp_dir().join(format!("kanegen-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let t: Vec<f64> = (0..200).map(|k| k as f64 * 0.05).collect();
+        let a: Vec<f64> = t.iter().map(|t| 0.1 * (3.8 * t).cos()).collect();
+        let b: Vec<f64> = t.iter().map(|t| 0.1 * (3.3 * t).cos()).collect();
+        let fig = Figure {
+            title: "test".into(),
+            curves: vec![
+                Curve {
+                    label: "HDV tip_u2".into(),
+                    times: &t,
+                    values: &a,
+                    dashed: false,
+                    colour: 0,
+                },
+                Curve {
+                    label: "CL tip_u2".into(),
+                    times: &t,
+                    values: &b,
+                    dashed: true,
+                    colour: 0,
+                },
+            ],
+            t_end: 10.0,
+            y_limit: 0.12,
+            note: Some("a note".into()),
+        };
+        write_png_and_svg(&fig, &dir.join("fig")).unwrap();
+        let png = std::fs::read(dir.join("fig.png")).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        let svg = std::fs::read_to_string(dir.join("fig.svg")).unwrap();
+        assert!(svg.contains("time t (s)") && svg.contains("tip transverse displacement (m)"));
+        assert!(svg.contains("stroke-dasharray") || svg.matches("<polyline").count() > 2);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn clip_cuts_at_the_limit() {
+        let t = [0.0, 1.0, 2.0, 3.0];
+        let v = [0.0, 0.5, 2.0, 0.0];
+        let pieces = clip(&t, &v, 1.0);
+        assert_eq!(pieces.len(), 2);
+        assert_eq!(pieces[0].last().unwrap().1, 1.0);
+        assert_eq!(pieces[1].first().unwrap().1, 1.0);
+    }
+}

@@ -1,0 +1,230 @@
+//! `kanegen simulate`: CSV round trip, atomic replacement, divergence, help.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("kanegen-simulate-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn kanegen(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_kanegen"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap()
+}
+
+const BEAM: &str = r#"[beam]
+length = 10.0
+mass_per_length = 1.2
+ea = 2.8e7
+ei_zz = 1.4e4
+ei_yy = 1.4e4
+"#;
+
+/// Seed scene 4 (lateral translation), shortened.
+fn lateral(model: &str) -> String {
+    format!(
+        r#"model = "{model}"
+{BEAM}[modes]
+axial = 0
+u2 = 2
+u3 = 0
+[motion]
+v2 = {{ kind = "one-minus-cos", amplitude = 10.0, frequency = 1.0 }}
+[solve]
+t_end = 2.0
+method = "dop853"
+rtol = 1e-10
+atol = 1e-12
+output_every = 0.1
+outputs = ["tip_u2"]
+"#
+    )
+}
+
+fn parse_csv(text: &str) -> (String, Vec<Vec<f64>>) {
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().to_string();
+    let rows = lines
+        .map(|l| l.split(',').map(|c| c.parse::<f64>().unwrap()).collect())
+        .collect();
+    (header, rows)
+}
+
+#[test]
+fn csv_round_trip() {
+    let d = dir("round-trip");
+    std::fs::write(d.join("hdv.toml"), lateral("hdv")).unwrap();
+    std::fs::write(d.join("cl.toml"), lateral("cl")).unwrap();
+    let out = kanegen(&["simulate", "hdv.toml", "-o", "hdv.csv"], &d);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.stdout.is_empty());
+    let file = std::fs::read_to_string(d.join("hdv.csv")).unwrap();
+    let (header, rows) = parse_csv(&file);
+    assert_eq!(header, "t,tip_u2");
+    assert_eq!(rows.len(), 21);
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r.len(), 2);
+        assert!((r[0] - 0.1 * k as f64).abs() < 1e-12, "time {}", r[0]);
+        assert!(r[1].is_finite());
+    }
+    assert_eq!(rows[0][1], 0.0, "starts at rest");
+    assert!(rows[20][1].abs() > 1e-3, "the lateral motion moves the tip");
+    // Standard output gives the same bytes: the output is deterministic.
+    let again = kanegen(&["simulate", "hdv.toml"], &d);
+    assert_eq!(String::from_utf8(again.stdout).unwrap(), file);
+    // Lateral translation loads the beam not at all axially: CL = HDV.
+    let cl = kanegen(&["simulate", "cl.toml"], &d);
+    let (_, cl_rows) = parse_csv(&String::from_utf8(cl.stdout).unwrap());
+    for (a, b) in cl_rows.iter().zip(&rows) {
+        assert!(
+            (a[1] - b[1]).abs() <= 1e-9 * b[1].abs().max(1e-3),
+            "{a:?} vs {b:?}"
+        );
+    }
+}
+
+#[test]
+fn all_columns_by_default() {
+    let d = dir("columns");
+    let text = lateral("hdv").replace("outputs = [\"tip_u2\"]\n", "");
+    std::fs::write(d.join("s.toml"), text).unwrap();
+    let out = kanegen(&["simulate", "s.toml"], &d);
+    assert!(out.status.success());
+    let (header, rows) = parse_csv(&String::from_utf8(out.stdout).unwrap());
+    assert_eq!(header, "t,tip_u1,tip_u2,tip_u3");
+    assert!(rows.iter().all(|r| r.len() == 4 && r[3] == 0.0));
+}
+
+#[test]
+fn an_existing_output_is_replaced_only_when_complete() {
+    let d = dir("atomic");
+    std::fs::write(d.join("out.csv"), "old\n").unwrap();
+    std::fs::write(
+        d.join("bad.toml"),
+        lateral("hdv").replace("t_end = 2.0", "t_end = -2.0"),
+    )
+    .unwrap();
+    let out = kanegen(&["simulate", "bad.toml", "-o", "out.csv"], &d);
+    assert!(!out.status.success());
+    assert_eq!(std::fs::read_to_string(d.join("out.csv")).unwrap(), "old\n");
+    std::fs::write(d.join("good.toml"), lateral("hdv")).unwrap();
+    let out = kanegen(&["simulate", "good.toml", "-o", "out.csv"], &d);
+    assert!(out.status.success());
+    assert!(
+        std::fs::read_to_string(d.join("out.csv"))
+            .unwrap()
+            .starts_with("t,tip_u2\n")
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+#[test]
+fn a_diverging_run_stops_and_keeps_its_rows() {
+    let d = dir("diverge");
+    // A fast spin-up far past the first bending frequency (3.8 rad/s): CL
+    // loses its bending stiffness and diverges.
+    let text = format!(
+        r#"model = "cl"
+{BEAM}[modes]
+axial = 0
+u2 = 2
+u3 = 0
+[motion]
+w3 = {{ kind = "spin-up", final = 6.0, ramp_time = 2.0 }}
+[solve]
+t_end = 60.0
+method = "dop853"
+rtol = 1e-8
+atol = 1e-10
+output_every = 0.05
+"#
+    );
+    std::fs::write(d.join("s.toml"), text).unwrap();
+    let out = kanegen(&["simulate", "s.toml", "-o", "cl.csv"], &d);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.starts_with("warning: the cl model diverged at t = "),
+        "{err}"
+    );
+    let (_, rows) = parse_csv(&std::fs::read_to_string(d.join("cl.csv")).unwrap());
+    let last = rows.last().unwrap();
+    assert!(last[0] < 60.0, "stopped early");
+    assert!(
+        last[2].abs() > 10.0,
+        "the last row shows the divergence: {last:?}"
+    );
+    assert!(rows[..rows.len() - 1].iter().all(|r| r[2].abs() <= 10.0));
+}
+
+#[test]
+fn help_on_every_command() {
+    let d = dir("help");
+    for cmd in ["simulate", "reproduce", "audit", "generate"] {
+        let out = kanegen(&[cmd, "--help"], &d);
+        assert!(out.status.success(), "{cmd} --help");
+        let text = String::from_utf8(out.stdout).unwrap();
+        assert!(text.contains("Usage: kanegen"), "{cmd}: {text}");
+    }
+    let out = kanegen(&["--help"], &d);
+    assert!(out.status.success());
+}
+
+#[test]
+fn a_missing_scene_file_is_a_one_line_error() {
+    let d = dir("missing");
+    let out = kanegen(&["simulate", "nope.toml"], &d);
+    assert!(!out.status.success());
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.starts_with("error: nope.toml: cannot read the scene file: "),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_table_signal_matches_its_closed_form() {
+    let d = dir("table");
+    // v2 = 10 (1 - cos t) tabulated finely: the spline reproduces the closed
+    // form closely, so the two runs agree.
+    let mut csv = String::from("time,v2\n");
+    for k in 0..=400 {
+        let t = k as f64 * 0.01;
+        csv.push_str(&format!("{t},{}\n", 10.0 * (1.0 - t.cos())));
+    }
+    std::fs::write(d.join("v2.csv"), csv).unwrap();
+    let closed = lateral("hdv");
+    let table = closed.replace(
+        "v2 = { kind = \"one-minus-cos\", amplitude = 10.0, frequency = 1.0 }",
+        "v2 = { kind = \"table\", file = \"v2.csv\" }",
+    );
+    std::fs::write(d.join("closed.toml"), closed).unwrap();
+    std::fs::write(d.join("table.toml"), table).unwrap();
+    let a = kanegen(&["simulate", "closed.toml"], &d);
+    let b = kanegen(&["simulate", "table.toml"], &d);
+    assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
+    let (_, ra) = parse_csv(&String::from_utf8(a.stdout).unwrap());
+    let (_, rb) = parse_csv(&String::from_utf8(b.stdout).unwrap());
+    let peak = ra.iter().map(|r| r[1].abs()).fold(0.0, f64::max);
+    for (x, y) in ra.iter().zip(&rb) {
+        assert!((x[1] - y[1]).abs() < 1e-4 * peak, "{x:?} vs {y:?}");
+    }
+}

@@ -1,0 +1,82 @@
+//! Generates the kernels the integration tests check, exactly as a user's
+//! build script would: both shipped models, the five seed scenes of the
+//! paper plus the unspecialized one, with baked beam properties; and a few
+//! variants with run-time beam properties or run-time constant signals.
+
+use kanegen::Config;
+use kanegen::scene::{SceneSpec, SignalClass, seed_scenes};
+
+/// The beam of the seed paper's Fig. 2 (physics.md section 5).
+const BEAM: [(&str, f64); 5] = [
+    ("L", 10.0),
+    ("rho", 1.2),
+    ("EA", 2.8e7),
+    ("EIzz", 1.4e4),
+    ("EIyy", 1.4e4),
+];
+
+fn scenes() -> Vec<SceneSpec> {
+    let mut s = vec![SceneSpec::full()];
+    s.extend(seed_scenes());
+    s
+}
+
+fn main() {
+    println!("cargo:rerun-if-changed=build.rs");
+    for model in ["cl", "hdv"] {
+        // Baked beam properties, modes (2, 3, 3).
+        Config::new()
+            .model(model)
+            .modes3(2, 3, 3)
+            .scenes(scenes())
+            .constants(&BEAM)
+            .out_name(&format!("{model}_kernels"))
+            .compile_or_exit();
+        // Run-time beam properties, and run-time constant signals.
+        Config::new()
+            .model(model)
+            .modes3(1, 2, 2)
+            .scene(SceneSpec::full())
+            .scene(
+                SceneSpec::at_rest("axial_rotation")
+                    .signal("w1", SignalClass::Constant(None))
+                    .initially_nonzero(&["u2"]),
+            )
+            .runtime_constants()
+            .out_name(&format!("{model}_runtime"))
+            .compile_or_exit();
+        // Larger mode counts, for the benches.
+        for (mu1, mu2, mu3) in [(4, 6, 6), (8, 10, 10)] {
+            Config::new()
+                .model(model)
+                .modes3(mu1, mu2, mu3)
+                .scene(SceneSpec::full())
+                .scene(SceneSpec::at_rest("spin_up").signal("w3", SignalClass::TimeVarying))
+                .constants(&BEAM)
+                .out_name(&format!("{model}_bench_{mu1}_{mu2}_{mu3}"))
+                .compile_or_exit();
+        }
+        Config::new()
+            .model(model)
+            .modes3(2, 2, 2)
+            .scene(
+                SceneSpec::at_rest("axial_rotation")
+                    .signal("w1", SignalClass::Constant(None))
+                    .initially_nonzero(&["u2"]),
+            )
+            .scene(
+                SceneSpec::at_rest("axial_acceleration")
+                    .signal("v1", SignalClass::ConstantRate(None))
+                    .initially_nonzero(&["u2"]),
+            )
+            .scene(
+                SceneSpec::at_rest("spin_up_tip")
+                    .signal("w3", SignalClass::TimeVarying)
+                    .signal("v1", SignalClass::Constant(None))
+                    .outputs(&["tip_u2"]),
+            )
+            .constants(&BEAM)
+            .out_name(&format!("{model}_params"))
+            .compile_or_exit();
+    }
+}
