@@ -166,6 +166,12 @@ enum Slot {
     F,
 }
 
+impl Group {
+    fn is_const(&self) -> bool {
+        self.poly.len() == 1 && self.poly[0].0.is_empty()
+    }
+}
+
 impl Slot {
     fn prefix(self) -> &'static str {
         match self {
@@ -187,9 +193,21 @@ struct Contribution {
     what: String,
 }
 
+/// A polynomial in the time-varying signals: `(factors, coefficient)`,
+/// normalized so that the first coefficient is 1.
+type Poly = Vec<(Factors, f64)>;
+
+/// Ordering key of a [`Poly`] (coefficients by their bits).
+type PolyKey = Vec<(Factors, u64)>;
+
 #[derive(Clone, Debug)]
 struct Group {
-    varying: Factors,
+    /// The group's motion factor.
+    poly: Poly,
+    /// Name fragment (`CONST`, `W3_2`, `P0`).
+    name: String,
+    /// Rendered motion factor (`1`, `w3^2`, `w1^2 + w3^2`).
+    label: String,
     slots: BTreeMap<Slot, Vec<Contribution>>,
     /// Baked: dense values per (slot, params) part, zero parts removed.
     parts: BTreeMap<Slot, Vec<(Factors, Vec<f64>)>>,
@@ -351,8 +369,10 @@ impl<'s> Plan<'s> {
         }
 
         let mut mass = Vec::new();
-        let mut groups: BTreeMap<Factors, BTreeMap<Slot, Vec<Contribution>>> = BTreeMap::new();
-        groups.entry(Vec::new()).or_default();
+        let mut groups: BTreeMap<PolyKey, BTreeMap<Slot, Vec<Contribution>>> = BTreeMap::new();
+        groups
+            .entry(vec![(Vec::new(), 1.0f64.to_bits())])
+            .or_default();
         for (e, eq) in sys.equations.iter().enumerate() {
             let Some(row) = field_index(&eq.field) else {
                 continue;
@@ -374,33 +394,57 @@ impl<'s> Plan<'s> {
                         }
                     },
                 };
+                // Fold the scene's known values; merge monomials that now
+                // share their run-time factors.
+                let mut folded: BTreeMap<(Factors, Factors), f64> = BTreeMap::new();
                 for m in &term.motion.terms {
                     let f = fold_monomial(m, &spec.scene);
-                    if f.coeff == 0.0 {
-                        continue;
+                    if f.coeff != 0.0 {
+                        *folded.entry((f.parameters, f.varying)).or_default() += f.coeff;
                     }
-                    let c = Contribution {
-                        e,
-                        t,
-                        row,
-                        col,
-                        coeff: f.coeff,
-                        params: f.parameters.clone(),
-                        what: what.clone(),
-                    };
-                    match slot {
-                        None => {
-                            if !(f.varying.is_empty() && f.parameters.is_empty()) {
-                                return Err(EmitError::NonConstantMass { model, term: what });
-                            }
-                            mass.push(c);
+                }
+                folded.retain(|_, c| *c != 0.0);
+                let contribution = |coeff: f64, params: Factors| Contribution {
+                    e,
+                    t,
+                    row,
+                    col,
+                    coeff,
+                    params,
+                    what: what.clone(),
+                };
+                let Some(slot) = slot else {
+                    for ((p, v), c) in folded {
+                        if !(v.is_empty() && p.is_empty()) {
+                            return Err(EmitError::NonConstantMass { model, term: what });
                         }
-                        Some(s) => groups
-                            .entry(f.varying)
+                        mass.push(contribution(c, p));
+                    }
+                    continue;
+                };
+                let param_free = folded.keys().all(|(p, _)| p.is_empty());
+                if folded.len() > 1 && param_free {
+                    // One group for the whole polynomial: a term costs one
+                    // matrix, however many monomials its factor has.
+                    let lead = *folded.values().next().unwrap_or(&1.0);
+                    let key: PolyKey = folded
+                        .iter()
+                        .map(|((_, v), c)| (v.clone(), (c / lead).to_bits()))
+                        .collect();
+                    groups
+                        .entry(key)
+                        .or_default()
+                        .entry(slot)
+                        .or_default()
+                        .push(contribution(lead, Vec::new()));
+                } else {
+                    for ((p, v), c) in folded {
+                        groups
+                            .entry(vec![(v, 1.0f64.to_bits())])
                             .or_default()
-                            .entry(s)
+                            .entry(slot)
                             .or_default()
-                            .push(c),
+                            .push(contribution(c, p));
                     }
                 }
             }
@@ -411,20 +455,34 @@ impl<'s> Plan<'s> {
             offsets,
             n,
             mass,
-            groups: groups
-                .into_iter()
-                .map(|(varying, slots)| Group {
-                    varying,
-                    slots,
-                    parts: BTreeMap::new(),
-                })
-                .collect(),
+            groups: Vec::new(),
             params,
             signal_vars,
             baked: opts.baked,
             mass_values: Vec::new(),
             type_name: opts.type_name.clone(),
         };
+        let mut polys = 0;
+        for (key, slots) in groups {
+            let poly: Poly = key
+                .into_iter()
+                .map(|(f, c)| (f, f64::from_bits(c)))
+                .collect();
+            let name = if poly.len() == 1 {
+                plan.suffix(&poly[0].0)
+            } else {
+                polys += 1;
+                format!("P{}", polys - 1)
+            };
+            let label = plan.render_poly(&poly);
+            plan.groups.push(Group {
+                poly,
+                name,
+                label,
+                slots,
+                parts: BTreeMap::new(),
+            });
+        }
         if let Some(b) = opts.baked {
             plan.bake(b)?;
         }
@@ -589,6 +647,52 @@ impl<'s> Plan<'s> {
         )
     }
 
+    /// Render a group polynomial.
+    fn render_poly(&self, poly: &Poly) -> String {
+        let mut s = String::new();
+        for (k, (f, c)) in poly.iter().enumerate() {
+            let m = self.label(f);
+            let (neg, a) = (*c < 0.0, c.abs());
+            if k > 0 {
+                s.push_str(if neg { " - " } else { " + " });
+            } else if neg {
+                s.push('-');
+            }
+            if a == 1.0 {
+                s.push_str(&m);
+            } else {
+                s.push_str(&format!("{a:?} {m}"));
+            }
+        }
+        s
+    }
+
+    /// Expression of a group polynomial.
+    fn poly_expr(&self, poly: &Poly) -> TokenStream {
+        let mut e: Option<TokenStream> = None;
+        for (f, c) in poly {
+            let m = if f.is_empty() {
+                quote!(1.0)
+            } else {
+                self.product(f)
+            };
+            let a = c.abs();
+            let term = if a == 1.0 {
+                m
+            } else {
+                let a = lit(a);
+                quote!(#a * #m)
+            };
+            e = Some(match (e, *c < 0.0) {
+                (None, false) => term,
+                (None, true) => quote!(-(#term)),
+                (Some(e), false) => quote!(#e + #term),
+                (Some(e), true) => quote!(#e - #term),
+            });
+        }
+        e.unwrap_or_else(|| quote!(0.0))
+    }
+
     /// Product expression of factors (which must be non-empty).
     fn product(&self, f: &Factors) -> TokenStream {
         let mut parts = Vec::new();
@@ -614,8 +718,10 @@ impl<'s> Plan<'s> {
     fn motion_prelude(&self, groups: &[&Group]) -> (TokenStream, Vec<Option<TokenStream>>, bool) {
         let mut used: BTreeSet<(u8, u8)> = BTreeSet::new();
         for g in groups {
-            for (s, _) in &g.varying {
-                used.insert((s.signal, s.derivative));
+            for (f, _) in &g.poly {
+                for (s, _) in f {
+                    used.insert((s.signal, s.derivative));
+                }
             }
         }
         if used.is_empty() {
@@ -629,14 +735,14 @@ impl<'s> Plan<'s> {
         }
         let mut coeffs = Vec::new();
         for g in groups {
-            if g.varying.is_empty() {
+            if g.is_const() {
                 coeffs.push(None);
-            } else if g.varying.len() == 1 && g.varying[0].1 == 1 {
-                let v = self.var(&g.varying[0].0);
+            } else if g.poly.len() == 1 && g.poly[0].0.len() == 1 && g.poly[0].0[0].1 == 1 {
+                let v = self.var(&g.poly[0].0[0].0);
                 coeffs.push(Some(quote!(#v)));
             } else {
-                let id = format_ident!("c_{}", self.suffix(&g.varying).to_lowercase());
-                let e = self.product(&g.varying);
+                let id = format_ident!("c_{}", g.name.to_lowercase());
+                let e = self.poly_expr(&g.poly);
                 binds.push(quote!(let #id = #e;));
                 coeffs.push(Some(quote!(#id)));
             }
@@ -701,7 +807,7 @@ impl<'s> Plan<'s> {
     }
 
     fn time_invariant(&self) -> bool {
-        self.live_groups().iter().all(|g| g.varying.is_empty())
+        self.live_groups().iter().all(|g| g.is_const())
     }
 }
 
@@ -812,9 +918,9 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
     }
 
     // Physical matrices of each group.
-    let group_label = |g: &Group| plan.label(&g.varying);
+    let group_label = |g: &Group| g.label.clone();
     for g in &groups {
-        let sfx = plan.suffix(&g.varying);
+        let sfx = g.name.clone();
         for slot in [Slot::K, Slot::G, Slot::F] {
             if !plan.has(g, slot) {
                 continue;
@@ -901,7 +1007,7 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
     };
     let mut premult = Vec::new();
     for g in &groups {
-        let sfx = plan.suffix(&g.varying);
+        let sfx = g.name.clone();
         let lbl = group_label(g);
         let opt = |slot: Slot| {
             if plan.has(g, slot) {
@@ -951,7 +1057,7 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
             }
         }
     }
-    let const_group = groups.iter().find(|g| g.varying.is_empty()).copied();
+    let const_group = groups.iter().find(|g| g.is_const()).copied();
     let has_a_const = const_group.is_some_and(|g| plan.has(g, Slot::K) || plan.has(g, Slot::G));
     let has_b_const = const_group.is_some_and(|g| plan.has(g, Slot::F));
     if ti && !stored {
@@ -1105,7 +1211,7 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
     };
     let mut first_dense_const = false;
     for (g, c) in groups.iter().zip(&coeffs) {
-        let sfx = plan.suffix(&g.varying);
+        let sfx = g.name.clone();
         if plan.has(g, Slot::K) || plan.has(g, Slot::G) {
             let a = plan.acc(&format!("A_{sfx}"));
             let aref = format_ident!("a_{}", sfx.to_lowercase());
@@ -1206,7 +1312,7 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
         let mut init = None;
         let mut terms = Vec::new();
         for (g, c) in gs.iter().zip(&cs) {
-            let m = plan.acc(&format!("{}_{}", slot.prefix(), plan.suffix(&g.varying)));
+            let m = plan.acc(&format!("{}_{}", slot.prefix(), g.name.clone()));
             match c {
                 None => init = Some(m),
                 Some(c) => terms.push(quote!(#m * #c)),
@@ -1326,7 +1432,7 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
                 .push(quote!(::kanegen_runtime::kernels::add_block(&mut mass, #r, #col, #coeff, &tm.matrix);));
         }
         for g in &groups {
-            let sfx = plan.suffix(&g.varying).to_lowercase();
+            let sfx = g.name.clone().to_lowercase();
             for slot in [Slot::K, Slot::G, Slot::F] {
                 let Some(cs) = g.slots.get(&slot) else {
                     continue;
@@ -1450,8 +1556,10 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
     let varying: Vec<String> = {
         let mut v = BTreeSet::new();
         for g in &groups {
-            for (s, _) in &g.varying {
-                v.insert(signal_name(&sys.signals, s));
+            for (f, _) in &g.poly {
+                for (s, _) in f {
+                    v.insert(signal_name(&sys.signals, s));
+                }
             }
         }
         v.into_iter().collect()
@@ -1469,7 +1577,7 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
         time_invariant: ti,
         varying: varying.clone(),
         parameters: plan.params.iter().map(|p| p.name.clone()).collect(),
-        groups: groups.iter().map(|g| plan.label(&g.varying)).collect(),
+        groups: groups.iter().map(|g| g.label.clone()).collect(),
         outputs: out_names.iter().map(|s| (*s).to_string()).collect(),
         baked: plan.baked.is_some(),
     };

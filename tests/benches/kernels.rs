@@ -73,11 +73,45 @@ macro_rules! generated_vs_generic {
             ),
             &g,
         );
+        // The generic path on the same pruned system the kernel was generated
+        // from (same state size), for a like-for-like comparison.
+        let scene = if $group == "rhs_spin_up" {
+            kanegen::scene::seed_scenes().remove(0)
+        } else {
+            kanegen::scene::SceneSpec::full()
+        };
+        let named: Vec<(String, usize)> = modes3(&sys, mu)
+            .into_iter()
+            .map(|(f, c)| (f.to_string(), c))
+            .collect();
+        let pruned = kanegen::specialize::specialize(&sys, &scene, &named).expect("specialize");
+        let pm: Vec<(&str, usize)> = pruned
+            .system
+            .fields
+            .iter()
+            .map(|f| f.name.as_str())
+            .zip(pruned.modes.iter().copied())
+            .collect();
+        let gp = generic(&pruned.system, &pm, $motion as Motion);
+        if gp.coordinate_count() != n {
+            bench_rhs($c, $group, &format!("generic_pruned/{label}"), &gp);
+        }
     }};
 }
 
+/// Every signal moving, cheaply (no trigonometry), so that the benches of the
+/// unspecialized kernels time the kernels rather than the motion.
+fn everything(t: f64) -> MotionState {
+    let mut m = MotionState::default();
+    for (k, v) in m.values.iter_mut().enumerate() {
+        let (a, b) = (0.5 + 0.3 * k as f64, 0.1 + 0.05 * k as f64);
+        *v = [a + b * t, b];
+    }
+    m
+}
+
 fn generated_versus_generic(c: &mut Criterion) {
-    use harness::{everything, spin_up};
+    use harness::spin_up;
     let e: Motion = everything;
     let s: Motion = spin_up;
     generated_vs_generic!(c, "rhs_full", "cl", [2, 3, 3], e, cl::ClFull::new(e));
