@@ -1697,7 +1697,9 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
     };
     let mass_acc = plan.acc("MASS");
     let derive = quote!(#[derive(Clone, Debug)]);
-    let allow = quote!(#[allow(clippy::approx_constant, clippy::excessive_precision, clippy::unreadable_literal, clippy::too_many_arguments, clippy::similar_names, clippy::too_many_lines, clippy::doc_markdown)]);
+    // dead_code: a kernel offers accessors (mass matrix, forcing, ...) that a
+    // given simulator may not call; they must not warn in the user's crate.
+    let allow = quote!(#[allow(dead_code, clippy::approx_constant, clippy::excessive_precision, clippy::unreadable_literal, clippy::too_many_arguments, clippy::similar_names, clippy::too_many_lines, clippy::doc_markdown)]);
     let tokens = quote! {
         #sdoc
         #derive
