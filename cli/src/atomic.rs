@@ -5,6 +5,47 @@
 use std::fs::{self, File};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// Outputs being written right now: `(destination, temporary file)`. On an
+/// interrupt the temporaries are removed and the destinations named as not
+/// finished; everything already committed is complete by construction.
+static PENDING: Mutex<Vec<(PathBuf, PathBuf)>> = Mutex::new(Vec::new());
+
+fn pending_add(dest: &Path, tmp: &Path) {
+    if let Ok(mut p) = PENDING.lock() {
+        p.push((dest.to_path_buf(), tmp.to_path_buf()));
+    }
+}
+
+fn pending_remove(tmp: &Path) {
+    if let Ok(mut p) = PENDING.lock() {
+        p.retain(|(_, t)| t != tmp);
+    }
+}
+
+/// Install a Ctrl-C handler: it removes the temporary files of outputs in
+/// progress, says which outputs were not finished (every other output file is
+/// complete, since each is renamed into place only when done), and exits
+/// with status 130.
+pub fn install_interrupt_handler() {
+    let _ = ctrlc::set_handler(|| {
+        let pending: Vec<(PathBuf, PathBuf)> = PENDING.try_lock().map(|p| p.clone()).unwrap_or_default();
+        for (_, tmp) in &pending {
+            let _ = fs::remove_file(tmp);
+        }
+        if pending.is_empty() {
+            eprintln!("interrupted: every output written so far is complete");
+        } else {
+            let names: Vec<String> = pending.iter().map(|(d, _)| d.display().to_string()).collect();
+            eprintln!(
+                "interrupted: every output written so far is complete; not finished: {}",
+                names.join(", ")
+            );
+        }
+        std::process::exit(130);
+    });
+}
 
 /// A file being written; [`AtomicFile::commit`] moves it into place.
 /// Dropped without `commit`, the temporary file is removed and the
@@ -31,6 +72,7 @@ impl AtomicFile {
             .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
         let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
         let file = File::create(&tmp)?;
+        pending_add(dest, &tmp);
         Ok(AtomicFile {
             dest: dest.to_path_buf(),
             tmp,
@@ -47,7 +89,9 @@ impl AtomicFile {
         let file = out.into_inner().map_err(io::IntoInnerError::into_error)?;
         file.sync_all()?;
         drop(file);
-        fs::rename(&self.tmp, &self.dest)
+        let r = fs::rename(&self.tmp, &self.dest);
+        pending_remove(&self.tmp);
+        r
     }
 }
 
@@ -65,6 +109,7 @@ impl Drop for AtomicFile {
     fn drop(&mut self) {
         if self.out.take().is_some() {
             let _ = fs::remove_file(&self.tmp);
+            pending_remove(&self.tmp);
         }
     }
 }
@@ -104,9 +149,11 @@ impl AtomicPath {
             .extension()
             .map(|e| format!(".{}", e.to_string_lossy()))
             .unwrap_or_default();
+        let tmp = dir.join(format!(".{stem}.{}.tmp{ext}", std::process::id()));
+        pending_add(dest, &tmp);
         AtomicPath {
             dest: dest.to_path_buf(),
-            tmp: dir.join(format!(".{stem}.{}.tmp{ext}", std::process::id())),
+            tmp,
             done: false,
         }
     }
@@ -123,7 +170,9 @@ impl AtomicPath {
     /// The rename failed.
     pub fn commit(mut self) -> io::Result<()> {
         self.done = true;
-        fs::rename(&self.tmp, &self.dest)
+        let r = fs::rename(&self.tmp, &self.dest);
+        pending_remove(&self.tmp);
+        r
     }
 }
 
@@ -131,6 +180,7 @@ impl Drop for AtomicPath {
     fn drop(&mut self) {
         if !self.done {
             let _ = fs::remove_file(&self.tmp);
+            pending_remove(&self.tmp);
         }
     }
 }
