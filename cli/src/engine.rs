@@ -193,7 +193,7 @@ pub struct Assembled {
 /// Derive (once per model) and assemble the scene's system.
 ///
 /// # Errors
-/// The model cannot be derived, lacks a constant, has a field no [modes]
+/// The model cannot be derived, lacks a constant, has a field no `[modes]`
 /// entry can count, or cannot be assembled.
 pub fn assemble(scene: &Scene) -> Result<Assembled, CliError> {
     let system = derived(&scene.model)?;
@@ -515,7 +515,7 @@ pub fn derivation(model: &str) -> Result<kanegen::Derivation, CliError> {
 /// A scene's mode counts paired with the model's field names.
 ///
 /// # Errors
-/// A field that no [modes] entry can count.
+/// A field that no `[modes]` entry can count.
 pub fn field_modes(
     system: &DerivedSystem,
     scene: &Scene,

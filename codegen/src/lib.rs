@@ -3,7 +3,7 @@
 //!
 //! The pipeline is a chain of named phases, one module each:
 //! [`parse`] (description text to [`ast`]) → [`check`] (names, types,
-//! smoothness; all problems reported together) → [`derive`] (partial
+//! smoothness; all problems reported together) → [`derive`](mod@derive) (partial
 //! velocities, acceleration, Kane's integrands, symbolically with [`sym`]) →
 //! [`linearize`] (collection into the term table [`ir::DerivedSystem`]) →
 //! [`audit`] (equations for people and tools).
