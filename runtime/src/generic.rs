@@ -837,3 +837,87 @@ impl<M: MotionSource> Outputs for GenericSystem<M> {
         }
     }
 }
+
+/// The elastic displacement components (the model's outputs, e.g. `u1 u2 u3`)
+/// at any station `x` of the body, for state `y = [q; qdot]` laid out as in
+/// [`GenericSystem::coordinate_layout`]. HDV's `u1` includes the quadratic
+/// shortening `-1/2 int_0^x (u2'^2 + u3'^2)`, as its description defines it.
+///
+/// The derived outputs are the displacement at the body's end; this
+/// evaluates the same expressions at `x` instead (kernels are assembled on
+/// each call: meant for post-processing, not for the right-hand side).
+///
+/// Returns `(output name without its tip_ prefix, value)` pairs.
+///
+/// # Errors
+/// As [`output_matrices`]; `x` outside the body is allowed (the expressions
+/// are polynomials and mode functions, defined everywhere) but must be finite.
+pub fn displacement_at(
+    system: &DerivedSystem,
+    params: &Parameters,
+    y: &DVector<f64>,
+    x: f64,
+) -> Result<Vec<(String, f64)>, GenericError> {
+    use crate::ir::{Domain, Rational, WeightMonomial, WeightPoly};
+    if !x.is_finite() {
+        return Err(GenericError::Domain(AssembleError::InvalidDomain {
+            reason: format!("station x = {x} is not finite"),
+        }));
+    }
+    const STATION: &str = "__kanegen_station_x";
+    let mut moved = system.clone();
+    let station = WeightPoly {
+        terms: vec![WeightMonomial {
+            coeff: Rational::ONE,
+            x_power: 0,
+            constants: vec![(STATION.to_string(), 1)],
+        }],
+    };
+    for o in &mut moved.outputs {
+        for t in &mut o.terms {
+            if let Domain::Point { at } = &mut t.kernel.domain {
+                *at = station.clone();
+            }
+        }
+    }
+    let mut p = params.clone();
+    p.constants.insert(STATION.to_string(), x);
+    let fields = resolve_fields(system, params)?;
+    let mut offsets = BTreeMap::new();
+    let mut n = 0;
+    for f in &fields {
+        if f.count > 0 {
+            offsets.insert(f.name.clone(), (n, f.count));
+            n += f.count;
+        }
+    }
+    let mut values = vec![0.0; system.outputs.len()];
+    for m in output_matrices(&moved, &p)? {
+        let q = |c: &CoordRef| -> Option<nalgebra::DVectorView<'_, f64>> {
+            let (off, count) = *offsets.get(&c.field)?;
+            let base = if c.order == 0 { 0 } else { n };
+            (y.len() >= base + off + count).then(|| y.rows(base + off, count))
+        };
+        let v = match m.coordinates.as_slice() {
+            [] => m.matrix[(0, 0)],
+            [a] => q(a).map_or(0.0, |qa| m.matrix.column(0).dot(&qa)),
+            [a, b] => match (q(a), q(b)) {
+                (Some(qa), Some(qb)) => qa.dot(&(&m.matrix * qb)),
+                _ => 0.0,
+            },
+            _ => 0.0,
+        };
+        values[m.output] += v;
+    }
+    Ok(system
+        .outputs
+        .iter()
+        .zip(values)
+        .map(|(o, v)| {
+            (
+                o.name.strip_prefix("tip_").unwrap_or(&o.name).to_string(),
+                v,
+            )
+        })
+        .collect())
+}
