@@ -30,14 +30,18 @@ fn pending_remove(tmp: &Path) {
 /// with status 130.
 pub fn install_interrupt_handler() {
     let _ = ctrlc::set_handler(|| {
-        let pending: Vec<(PathBuf, PathBuf)> = PENDING.try_lock().map(|p| p.clone()).unwrap_or_default();
+        let pending: Vec<(PathBuf, PathBuf)> =
+            PENDING.try_lock().map(|p| p.clone()).unwrap_or_default();
         for (_, tmp) in &pending {
             let _ = fs::remove_file(tmp);
         }
         if pending.is_empty() {
             eprintln!("interrupted: every output written so far is complete");
         } else {
-            let names: Vec<String> = pending.iter().map(|(d, _)| d.display().to_string()).collect();
+            let names: Vec<String> = pending
+                .iter()
+                .map(|(d, _)| d.display().to_string())
+                .collect();
             eprintln!(
                 "interrupted: every output written so far is complete; not finished: {}",
                 names.join(", ")

@@ -9,11 +9,15 @@
 mod atomic;
 mod commands;
 mod engine;
+mod heatmap;
 mod judge;
 mod plot;
 mod report;
 mod scene;
 mod seeds;
+mod sweep;
+mod workprecision;
+mod wpplot;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -86,6 +90,27 @@ enum Command {
         #[arg(short, long, value_name = "FILE")]
         output: Option<PathBuf>,
     },
+    /// Work-precision benchmarks: error of the tip deflection history
+    /// against a reference versus solve time, for every integrator, seed
+    /// scene and model; CSV, diagrams (PNG, SVG) and summary.md.
+    Bench {
+        /// Output folder (created if missing).
+        #[arg(long, value_name = "DIR", default_value = "kanegen-bench")]
+        out: PathBuf,
+        /// Smoke mode: one tiny case, a few seconds (what CI runs).
+        #[arg(long)]
+        quick: bool,
+    },
+    /// Where CL modeling can be trusted: sweep one or two scene parameters
+    /// (`--vary KEY=START:STOP:COUNT`), run CL and HDV at each point, and
+    /// write a CSV, a heat map (PNG, SVG) of CL's error and summary.md.
+    ValidityMap(commands::validity_map::Args),
+    /// Join the CSVs of `validity-map --shard K/N` runs into one map
+    /// (`--plot` draws it).
+    Merge(commands::merge::Args),
+    /// Natural frequencies versus spin speed (Campbell diagram, PNG and
+    /// SVG, CL and HDV side by side), stability, and CL's critical speed.
+    Frequencies(commands::frequencies::FrequenciesArgs),
 }
 
 /// An error for the user: a one-line reason, then optional detail lines.
@@ -120,6 +145,7 @@ impl<E: std::fmt::Display> From<E> for CliError {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    atomic::install_interrupt_handler();
     let result = match cli.command {
         Command::Simulate { scene, output } => commands::simulate::run(&scene, output.as_deref()),
         Command::Reproduce { out, jobs, quick } => commands::reproduce::run(&out, jobs, quick),
@@ -135,6 +161,10 @@ fn main() -> ExitCode {
             scene,
             output,
         } => commands::generate::run(&model, &modes, scene.as_deref(), output.as_deref()),
+        Command::Bench { out, quick } => commands::bench::run(&out, quick),
+        Command::ValidityMap(args) => commands::validity_map::run(&args),
+        Command::Merge(args) => commands::merge::run(&args),
+        Command::Frequencies(args) => commands::frequencies::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -16,7 +16,8 @@ use crate::atomic::AtomicPath;
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
-fn register_font() {
+/// Register the embedded font (once per process).
+pub(crate) fn register_font() {
     REGISTER.call_once(|| {
         // The embedded font is valid; a failure here would be a build error
         // in spirit, and text would then fail to draw with a clear message.

@@ -1,6 +1,10 @@
 //! The subcommands.
 
 pub mod audit;
+pub mod bench;
+pub mod frequencies;
 pub mod generate;
+pub mod merge;
 pub mod reproduce;
 pub mod simulate;
+pub mod validity_map;

@@ -26,7 +26,11 @@ pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
     let write = |w: &mut dyn Write| engine::write_csv(w, &history, &scene.solve.outputs);
     let failed = matches!(history.stop, Some(Stop::SolverFailed { .. }));
     let incomplete = output.map(incomplete_path);
-    let target = if failed { incomplete.as_deref() } else { output };
+    let target = if failed {
+        incomplete.as_deref()
+    } else {
+        output
+    };
     match target {
         Some(path) => {
             let mut f = AtomicFile::create(path)
@@ -61,9 +65,9 @@ pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
                     "the solver stopped at t = {time} s; the rows computed until then are in {} (incomplete)",
                     p.display()
                 ),
-                None => format!(
-                    "the solver stopped at t = {time} s; the rows above are incomplete"
-                ),
+                None => {
+                    format!("the solver stopped at t = {time} s; the rows above are incomplete")
+                }
             },
             detail: vec![message.clone()],
         }),
@@ -72,7 +76,11 @@ pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
 
 /// `OUT.csv` -> `OUT.incomplete.csv`.
 fn incomplete_path(path: &Path) -> std::path::PathBuf {
-    let stem = path.file_stem().map_or_else(|| "out".into(), |s| s.to_string_lossy().into_owned());
-    let ext = path.extension().map_or_else(|| "csv".into(), |e| e.to_string_lossy().into_owned());
+    let stem = path
+        .file_stem()
+        .map_or_else(|| "out".into(), |s| s.to_string_lossy().into_owned());
+    let ext = path
+        .extension()
+        .map_or_else(|| "csv".into(), |e| e.to_string_lossy().into_owned());
     path.with_file_name(format!("{stem}.incomplete.{ext}"))
 }

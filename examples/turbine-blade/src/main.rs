@@ -54,5 +54,8 @@ fn main() {
             println!("{t:5.1}  {:+.6}", out[tip]);
         }
     }
-    println!("peak |tip_u2| = {peak:.4} m ({} steps)", solution.stats.steps);
+    println!(
+        "peak |tip_u2| = {peak:.4} m ({} steps)",
+        solution.stats.steps
+    );
 }
