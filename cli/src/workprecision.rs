@@ -532,14 +532,13 @@ fn window(scene: &Scene, quick: bool) -> Result<(f64, Option<String>, f64), CliE
     })
 }
 
+/// Tips, method, rtol, self-consistency and solve time of a reference.
+type RefRun = (Vec<f64>, Method, f64, Option<f64>, f64);
+
 /// A reference: DOP853 at `rtol` (SDIRK4 where DOP853 detects stiffness),
 /// checked at `rtol / 10`. Returns the tips, the method and rtol used, the
 /// self-consistency and the median time.
-fn reference(
-    p: &Prepared,
-    scale: f64,
-    quick: bool,
-) -> Result<(Vec<f64>, Method, f64, Option<f64>, f64), CliError> {
+fn reference(p: &Prepared, scale: f64, quick: bool) -> Result<RefRun, CliError> {
     let rtol = if quick { 1e-11 } else { 1e-12 };
     let (_, method) = solve_robust(p, rtol, scale)
         .map_err(|e| CliError::new(format!("reference run failed: {e}")))?;

@@ -17,21 +17,38 @@ fn run(text: &str, case: u64) -> (bool, String, Duration) {
     std::fs::write(&path, text).unwrap();
     let start = Instant::now();
     let o = Command::new(env!("CARGO_BIN_EXE_kanegen"))
-        .args(["audit", "hdv", "--format", "json", "--scene", path.to_str().unwrap()])
+        .args([
+            "audit",
+            "hdv",
+            "--format",
+            "json",
+            "--scene",
+            path.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     let took = start.elapsed();
     let _ = std::fs::remove_file(&path);
-    (o.status.success(), String::from_utf8_lossy(&o.stderr).into_owned(), took)
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+        took,
+    )
 }
 
 fn check(text: &str, case: u64) -> Result<(), TestCaseError> {
     let (ok, err, took) = run(text, case);
     prop_assert!(!err.contains("panicked"), "panic on:\n{text}\n{err}");
-    prop_assert!(took < Duration::from_secs(20), "slow ({took:?}) on:\n{text}");
+    prop_assert!(
+        took < Duration::from_secs(20),
+        "slow ({took:?}) on:\n{text}"
+    );
     if !ok {
         let first = err.lines().next().unwrap_or("");
-        prop_assert!(first.starts_with("error: "), "no one-line error on:\n{text}\n{err}");
+        prop_assert!(
+            first.starts_with("error: "),
+            "no one-line error on:\n{text}\n{err}"
+        );
     }
     Ok(())
 }
