@@ -37,7 +37,11 @@ macro_rules! kernel {
         let sys = k::$ty::new(m);
         const N: usize = k::$ty::<Motion>::STATE_DIM;
         let macs = rhs_multiply_adds(k::SOURCE, stringify!($ty), N / 2);
-        eprintln!("{} {}: N = {N}, multiply-adds per call = {macs}", stringify!($module), stringify!($ty));
+        eprintln!(
+            "{} {}: N = {N}, multiply-adds per call = {macs}",
+            stringify!($module),
+            stringify!($ty)
+        );
         run::<N, _>(&sys, $calls)
     }};
 }
@@ -47,7 +51,9 @@ fn main() {
     let which = args.next().unwrap_or_else(|| "hdv_5".into());
     let calls: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(10_000);
     let r = match which.as_str() {
-        "motion" => (0..calls).map(|k| spin_up(black_box(k as f64 * 1e-3)).values[2][0]).sum(),
+        "motion" => (0..calls)
+            .map(|k| spin_up(black_box(k as f64 * 1e-3)).values[2][0])
+            .sum(),
         "hdv_3" => kernel!(hdv_3, HdvSpinUp, calls),
         "hdv_5" => kernel!(hdv_5, HdvSpinUp, calls),
         "hdv_10" => kernel!(hdv_10, HdvSpinUp, calls),
