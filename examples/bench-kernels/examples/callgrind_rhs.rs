@@ -25,7 +25,7 @@ where
     for _ in 0..calls {
         t += 1e-3;
         sys.rhs_inplace(black_box(t), black_box(&y), &mut dy);
-        y[0] = black_box(dy[0]) * 1e-9 + y[0];
+        y[0] += black_box(dy[0]) * 1e-9;
     }
     dy.sum()
 }
