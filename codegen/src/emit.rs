@@ -1177,7 +1177,18 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
                 [] => acc,
                 [(a, _)] => quote!(#acc.dot(&#a)),
                 [(a, _), (b, _)] => quote!(#a.dot(&(#acc * #b))),
-                _ => unreachable!(),
+                more => {
+                    // The derivation never produces these (outputs are of
+                    // degree <= 2); a hand-built term table could.
+                    return Err(EmitError::KernelValue {
+                        model: sys.model.clone(),
+                        what: format!("output {}", output.name),
+                        message: format!(
+                            "an output term multiplies {} coordinates; at most 2 are supported",
+                            more.len()
+                        ),
+                    });
+                }
             };
             parts.push(e);
         }
