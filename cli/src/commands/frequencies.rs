@@ -48,8 +48,9 @@ pub struct FrequenciesArgs {
     #[arg(long, value_name = "START:END:STEP", default_value = "0:12:1")]
     pub speeds: String,
     /// Read speeds (and `--axial-acceleration`) as dimensionless numbers
-    /// (`gamma`, and `rho a L^3 / EI`) and plot dimensionless axes. The CSV
-    /// always has both `frequency` (rad/s) and `dimensionless`.
+    /// (`gamma`, and `rho a L^3 / EI`), write `frequency` in the same
+    /// dimensionless units, and plot dimensionless axes. The `dimensionless`
+    /// column is always `omega sqrt(rho L^4 / EI)`; `growth_rate` is in 1/s.
     #[arg(long)]
     pub dimensionless: bool,
     /// Hub radius over beam length, `R/L`: the beam's root sits at `R a1`
@@ -417,7 +418,12 @@ fn write_csv(w: &mut dyn Write, c: &Computed, args: &FrequenciesArgs) -> std::io
                     "{},{},{},{},{},{},{},{}",
                     num(*speed),
                     k + 1,
-                    num(mode.frequency),
+                    // In the units of `speed`: rad/s, or dimensionless.
+                    num(if args.dimensionless {
+                        mode.frequency / c.scale
+                    } else {
+                        mode.frequency
+                    }),
                     num(mode.frequency / c.scale),
                     num(mode.growth_rate),
                     mode.dominant_field(),
