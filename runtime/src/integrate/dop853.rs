@@ -10,7 +10,7 @@
 use nalgebra::{DefaultAllocator, Dim, OVector, allocator::Allocator};
 
 use super::dormand_prince::{
-    Controller, Stiffness, dist2, h_max, initial_step, rhs, trial_step, weight,
+    Controller, Stiffness, dist2, first_step, h_max, rhs, trial_step, weight,
 };
 use super::{Kernel, SolveError, SolverOptions, Stats};
 use crate::system::FirstOrderSystem;
@@ -445,24 +445,8 @@ where
         rhs(sys, t0, y0, &mut k[0], 0)?;
         let h_max = h_max(options.h_max, t0, t_end);
         let (mut y1, mut f1) = (z(), z());
-        let (h, pending_evals) = match options.h0 {
-            Some(h0) => (h0.min(h_max), 0),
-            None => {
-                let h = initial_step(
-                    sys,
-                    t0,
-                    y0,
-                    &k[0],
-                    8,
-                    options.rtol,
-                    options.atol,
-                    h_max,
-                    &mut y1,
-                    &mut f1,
-                )?;
-                (h, 1)
-            }
-        };
+        let (h, pending_evals) =
+            first_step(sys, t0, y0, &k[0], 8, options, h_max, &mut y1, &mut f1)?;
         Ok(Dop853 {
             rtol: options.rtol,
             atol: options.atol,

@@ -28,7 +28,7 @@
 
 use nalgebra::{DefaultAllocator, Dim, OVector, allocator::Allocator};
 
-use super::SolveError;
+use super::{SolveError, SolverOptions};
 use crate::system::FirstOrderSystem;
 
 /// `out = f(t, y)`; a non-finite rate for a finite state is a fault of the
@@ -237,6 +237,45 @@ pub(super) fn trial_step(
         Ok((t_limit - t, t_limit))
     } else {
         Ok((h, t + h))
+    }
+}
+
+/// The first step size: the user's `h0` (capped at `h_max`), or Hairer's
+/// estimate, which costs one evaluation of `f` (into `f1`, with `y1` as
+/// scratch). Returns the step and the number of evaluations to charge to
+/// the first step's statistics.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn first_step<S: FirstOrderSystem>(
+    sys: &S,
+    t0: f64,
+    y0: &OVector<f64, S::Dim>,
+    f0: &OVector<f64, S::Dim>,
+    order: i32,
+    options: &SolverOptions,
+    h_max: f64,
+    y1: &mut OVector<f64, S::Dim>,
+    f1: &mut OVector<f64, S::Dim>,
+) -> Result<(f64, usize), SolveError>
+where
+    DefaultAllocator: Allocator<S::Dim> + Allocator<S::Dim, S::Dim>,
+{
+    match options.h0 {
+        Some(h0) => Ok((h0.min(h_max), 0)),
+        None => {
+            let h = initial_step(
+                sys,
+                t0,
+                y0,
+                f0,
+                order,
+                options.rtol,
+                options.atol,
+                h_max,
+                y1,
+                f1,
+            )?;
+            Ok((h, 1))
+        }
     }
 }
 
