@@ -19,8 +19,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-use crate::atomic::AtomicPath;
-use crate::sweep::{Metric, Record, Table};
+use kanegen_engine::output::AtomicPath;
+use kanegen_engine::sweep::{Metric, Record, Table};
 
 /// The grid of a table: axis values per index and the records by cell.
 struct Map<'a> {
@@ -117,7 +117,7 @@ pub fn write(table: &Table, tol: f64, stem: &Path) -> Result<(), String> {
         root.present()
             .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
     }
-    crate::atomic::write(&svg_path, svg.as_bytes())
+    kanegen_engine::output::write(&svg_path, svg.as_bytes())
         .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
 }
 

@@ -6,22 +6,60 @@
 //! Every command exits with a nonzero status on error, with a one-line reason
 //! first (`error: ...`) and any detail after it.
 
-mod atomic;
+//!
+//! The command is a thin shell: it parses arguments, calls
+//! [`kanegen_engine`] (scenes, runs, studies) and `kanegen` (derivation,
+//! audit, generation), and prints and draws the results.
+
 mod commands;
-mod engine;
 mod heatmap;
-mod judge;
 mod plot;
-mod report;
-mod scene;
-mod seeds;
-mod sweep;
-mod workprecision;
 mod wpplot;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+/// Errors are the engine's: a one-line reason, then detail lines.
+pub use kanegen_engine::Error as CliError;
+
+/// `NAME=VALUE` of `--constant`.
+pub fn parse_constant(text: &str) -> Result<(String, f64), String> {
+    let Some((name, value)) = text.split_once('=') else {
+        return Err(format!("`{text}`: expected NAME=VALUE, e.g. m_tip=0.5"));
+    };
+    let name = name.trim();
+    if name.is_empty() || !name.chars().all(|c| c.is_alphanumeric() || c == '_') {
+        return Err(format!("`{text}`: `{name}` is not a constant name"));
+    }
+    match value.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok((name.to_string(), v)),
+        _ => Err(format!(
+            "`{text}`: `{}` is not a finite number",
+            value.trim()
+        )),
+    }
+}
+
+/// Ctrl-C: remove the temporary files of outputs in progress, say which
+/// were not finished, exit 130.
+fn install_interrupt_handler() {
+    let _ = ctrlc::set_handler(|| {
+        let names: Vec<String> = kanegen_engine::output::abandon_unfinished()
+            .iter()
+            .map(|d| d.display().to_string())
+            .collect();
+        if names.is_empty() {
+            eprintln!("interrupted: every output written so far is complete");
+        } else {
+            eprintln!(
+                "interrupted: every output written so far is complete; not finished: {}",
+                names.join(", ")
+            );
+        }
+        std::process::exit(130);
+    });
+}
 
 /// Kane's-method equations of flexible beams on moving bases: simulate
 /// scenes, reproduce the seed paper, audit and generate the kernels.
@@ -73,6 +111,11 @@ enum Command {
         /// Show only the terms in which MODEL and OTHER differ.
         #[arg(long, value_name = "OTHER")]
         diff: Option<String>,
+        /// With `--scene`: set a constant of the model (repeatable), e.g.
+        /// `m_tip=0.5`; checked against the model and shown with the
+        /// specialization.
+        #[arg(long = "constant", value_name = "NAME=VALUE", value_parser = parse_constant)]
+        constants: Vec<(String, f64)>,
     },
     /// Print the generated kernel source for a model and mode counts, as
     /// `build.rs` would produce it.
@@ -89,6 +132,10 @@ enum Command {
         /// Output file; standard output when omitted.
         #[arg(short, long, value_name = "FILE")]
         output: Option<PathBuf>,
+        /// Set a constant of the model (repeatable), e.g. `m_tip=0.5`;
+        /// overrides the scene's.
+        #[arg(long = "constant", value_name = "NAME=VALUE", value_parser = parse_constant)]
+        constants: Vec<(String, f64)>,
     },
     /// Work-precision benchmarks: error of the tip deflection history
     /// against a reference versus solve time, for every integrator, seed
@@ -113,39 +160,9 @@ enum Command {
     Frequencies(commands::frequencies::FrequenciesArgs),
 }
 
-/// An error for the user: a one-line reason, then optional detail lines.
-#[derive(Debug)]
-pub struct CliError {
-    /// The one-line reason.
-    pub reason: String,
-    /// Further lines (causes, hints).
-    pub detail: Vec<String>,
-}
-
-impl CliError {
-    /// An error with a reason only.
-    pub fn new(reason: impl Into<String>) -> CliError {
-        let reason: String = reason.into();
-        // Keep the first line the reason; anything after it is detail.
-        let mut lines = reason.lines();
-        let first = lines.next().unwrap_or_default().to_string();
-        let detail = lines.map(str::to_string).collect();
-        CliError {
-            reason: first,
-            detail,
-        }
-    }
-}
-
-impl<E: std::fmt::Display> From<E> for CliError {
-    fn from(e: E) -> CliError {
-        CliError::new(e.to_string())
-    }
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    atomic::install_interrupt_handler();
+    install_interrupt_handler();
     let result = match cli.command {
         Command::Simulate { scene, output } => commands::simulate::run(&scene, output.as_deref()),
         Command::Reproduce { out, jobs, quick } => commands::reproduce::run(&out, jobs, quick),
@@ -154,13 +171,27 @@ fn main() -> ExitCode {
             format,
             scene,
             diff,
-        } => commands::audit::run(&model, format, scene.as_deref(), diff.as_deref()),
+            constants,
+        } => commands::audit::run(
+            &model,
+            format,
+            scene.as_deref(),
+            diff.as_deref(),
+            &constants,
+        ),
         Command::Generate {
             model,
             modes,
             scene,
             output,
-        } => commands::generate::run(&model, &modes, scene.as_deref(), output.as_deref()),
+            constants,
+        } => commands::generate::run(
+            &model,
+            &modes,
+            scene.as_deref(),
+            output.as_deref(),
+            &constants,
+        ),
         Command::Bench { out, quick } => commands::bench::run(&out, quick),
         Command::ValidityMap(args) => commands::validity_map::run(&args),
         Command::Merge(args) => commands::merge::run(&args),

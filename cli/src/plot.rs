@@ -11,7 +11,7 @@ use plotters::style::FontStyle;
 use std::path::Path;
 use std::sync::Once;
 
-use crate::atomic::AtomicPath;
+use kanegen_engine::output::AtomicPath;
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
@@ -90,7 +90,7 @@ pub fn write_png_and_svg(fig: &Figure<'_>, stem: &Path) -> Result<(), String> {
         root.present()
             .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
     }
-    crate::atomic::write(&svg_path, svg.as_bytes())
+    kanegen_engine::output::write(&svg_path, svg.as_bytes())
         .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
 }
 

@@ -7,8 +7,8 @@ use plotters::style::FontStyle;
 use std::path::Path;
 use std::sync::Once;
 
-use crate::atomic::AtomicPath;
-use crate::workprecision::{Point, Results};
+use kanegen_engine::output::AtomicPath;
+use kanegen_engine::workprecision::{Point, Results};
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
@@ -58,7 +58,7 @@ pub fn write(res: &Results, scene: &str, title: &str, dir: &Path) -> Result<(), 
         root.present()
             .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
     }
-    crate::atomic::write(&svg_path, svg.as_bytes())
+    kanegen_engine::output::write(&svg_path, svg.as_bytes())
         .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
 }
 

@@ -130,6 +130,10 @@ pub enum GenerateError {
         /// Cause (its message is part of this one's).
         cause: EmitError,
     },
+    /// A scene file given to [`Config::scene_file`] is invalid, or does not
+    /// agree with the rest of the configuration.
+    #[error("{0}")]
+    SceneFile(String),
     /// `OUT_DIR` is not set and no `.out_dir(..)` was given.
     #[error("OUT_DIR is not set (not running inside a build script?): call `.out_dir(path)`")]
     NoOutDir,
@@ -162,6 +166,7 @@ pub struct Config {
     model: Option<ModelSource>,
     modes: Option<Modes>,
     scenes: Vec<SceneSpec>,
+    scene_files: Vec<PathBuf>,
     constants: Option<Vec<(String, f64)>>,
     runtime_constants: bool,
     out_name: Option<String>,
@@ -185,6 +190,7 @@ impl Config {
             model: None,
             modes: None,
             scenes: Vec::new(),
+            scene_files: Vec::new(),
             constants: None,
             runtime_constants: false,
             out_name: None,
@@ -236,6 +242,73 @@ impl Config {
     pub fn scene(&mut self, scene: SceneSpec) -> &mut Self {
         self.scenes.push(scene);
         self
+    }
+
+    /// Specialize to the scene file that `kanegen simulate` runs: its model,
+    /// mode counts (`[modes]`), constants (`[beam]` and `[constants]`,
+    /// baked), and specialization (signal classes from `[motion]`, the
+    /// wanted outputs, the initial state) give one generated type, named
+    /// after the file's stem. What [`Config::model`], [`Config::modes`] or
+    /// [`Config::constants`] set explicitly wins; several scene files must
+    /// agree on model and mode counts. The file is read by
+    /// [`Config::generate`] (errors are located in it) and listed in
+    /// [`Generated::inputs`].
+    pub fn scene_file(&mut self, path: impl Into<PathBuf>) -> &mut Self {
+        self.scene_files.push(path.into());
+        self
+    }
+
+    /// Resolve the scene files into model, modes, constants and scenes.
+    fn with_scene_files(&self) -> Result<(Config, Vec<PathBuf>), GenerateError> {
+        let mut cfg = self.clone();
+        cfg.scene_files.clear();
+        let mut read = Vec::new();
+        let mut first: Option<(String, Vec<(String, usize)>)> = None;
+        for path in &self.scene_files {
+            let scene = crate::scene_file::Scene::load(path)
+                .map_err(|e| GenerateError::SceneFile(e.to_string()))?;
+            let sys = scene.system()?;
+            let modes = scene
+                .field_modes(&sys)
+                .map_err(|e| GenerateError::SceneFile(format!("{}: {e}", path.display())))?;
+            match &first {
+                None => {
+                    if self.model.is_none() {
+                        cfg.model = Some(ModelSource::NameOrPath(scene.model.clone()));
+                    }
+                    if self.modes.is_none() {
+                        cfg.modes = Some(Modes::Named(modes.clone()));
+                    }
+                    if self.constants.is_none() && !self.runtime_constants {
+                        cfg.constants = Some(
+                            scene
+                                .constants()
+                                .into_iter()
+                                .filter(|(n, _)| sys.constants.contains(n))
+                                .collect(),
+                        );
+                    }
+                    first = Some((scene.model.clone(), modes));
+                }
+                Some((model, m)) => {
+                    if *model != scene.model || *m != modes {
+                        return Err(GenerateError::SceneFile(format!(
+                            "{}: model `{}` with modes {modes:?} differs from the first scene file's (`{model}`, {m:?}); one Config generates one model at one set of mode counts",
+                            path.display(),
+                            scene.model
+                        )));
+                    }
+                }
+            }
+            cfg.scenes.push(scene.spec(&sys));
+            read.push(path.clone());
+            for (_, sig) in &scene.motion {
+                if let crate::scene_file::Signal::Table { file, .. } = sig {
+                    read.push(file.clone());
+                }
+            }
+        }
+        Ok((cfg, read))
     }
 
     /// Add several scenes.
@@ -400,6 +473,12 @@ impl Config {
     /// # Errors
     /// See [`GenerateError`].
     pub fn generate(&self) -> Result<Generated, GenerateError> {
+        if !self.scene_files.is_empty() {
+            let (cfg, read) = self.with_scene_files()?;
+            let mut generated = cfg.generate()?;
+            generated.inputs.extend(read);
+            return Ok(generated);
+        }
         let (sys, inputs) = self.derive()?;
         let modes = self.mode_counts(&sys)?;
         let constants = self.baked_constants(&sys)?;

@@ -44,6 +44,15 @@ pub enum Error {
         /// The shipped model names.
         shipped: Vec<String>,
     },
+    /// A description file that exists but cannot be used (unreadable, not
+    /// UTF-8 text, a folder).
+    #[error("{path}: {cause}")]
+    ModelFile {
+        /// The file as given.
+        path: String,
+        /// The real cause.
+        cause: String,
+    },
     /// The derived equations cannot be put in the term table's form.
     #[error("model `{model}`: {message}")]
     Linearize {
@@ -97,17 +106,37 @@ pub fn derive_model(name_or_path: &str) -> Result<Derivation, Error> {
         return derive_source(src, &format!("<shipped model `{name_or_path}`>"));
     }
     let path = Path::new(name_or_path);
-    match std::fs::read_to_string(path) {
-        Ok(src) => {
-            let mut d = derive_source(&src, name_or_path)?;
-            d.source_path = Some(path.to_path_buf());
-            Ok(d)
+    // A name that is no file at all is an unknown model; a file that exists
+    // but cannot be read (or is not text) is named with the real cause.
+    let bytes = match std::fs::read(path) {
+        Ok(bytes) => bytes,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(Error::UnknownModel {
+                name: name_or_path.to_string(),
+                shipped: models::SHIPPED.iter().map(|s| (*s).to_string()).collect(),
+            });
         }
-        Err(_) => Err(Error::UnknownModel {
-            name: name_or_path.to_string(),
-            shipped: models::SHIPPED.iter().map(|s| (*s).to_string()).collect(),
-        }),
-    }
+        Err(e) => {
+            return Err(Error::ModelFile {
+                path: name_or_path.to_string(),
+                cause: if path.is_dir() {
+                    "is a folder, not a description file".to_string()
+                } else {
+                    format!("cannot read the description file: {e}")
+                },
+            });
+        }
+    };
+    let src = String::from_utf8(bytes).map_err(|e| Error::ModelFile {
+        path: name_or_path.to_string(),
+        cause: format!(
+            "not a description file: not UTF-8 text at byte {}",
+            e.utf8_error().valid_up_to()
+        ),
+    })?;
+    let mut d = derive_source(&src, name_or_path)?;
+    d.source_path = Some(path.to_path_buf());
+    Ok(d)
 }
 pub mod check;
 pub mod config;
@@ -116,5 +145,6 @@ pub mod emit;
 pub mod models;
 pub mod parse;
 pub mod scene;
+pub mod scene_file;
 pub mod specialize;
 pub use config::{Config, GenerateError, Generated};

@@ -6,9 +6,10 @@ use std::path::Path;
 use kanegen::audit;
 use kanegen::specialize::specialize;
 
+use kanegen_engine::Scene;
+use kanegen_engine::run as engine;
+
 use crate::CliError;
-use crate::engine;
-use crate::scene::Scene;
 
 /// Audit output format.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -46,7 +47,13 @@ pub fn run(
     format: Format,
     scene: Option<&Path>,
     diff: Option<&str>,
+    overrides: &[(String, f64)],
 ) -> Result<(), CliError> {
+    if scene.is_none() && !overrides.is_empty() {
+        return Err(CliError::new(
+            "`--constant` needs `--scene`: the audited equations are symbolic in the constants",
+        ));
+    }
     let a = engine::derivation(model)?;
     let mut out = match diff {
         Some(other) => {
@@ -57,9 +64,21 @@ pub fn run(
         None => audit::render(&a, format.library()),
     };
     if let Some(path) = scene {
-        let scene = Scene::load(path)?;
-        let modes = engine::field_modes(&a.system, &scene)?;
-        let spec = engine::scene_spec(&a.system, &scene);
+        let mut scene = Scene::load(path)?;
+        scene.set_constants(overrides);
+        if let Some((n, _)) = overrides
+            .iter()
+            .find(|(n, _)| !a.system.constants.contains(n))
+        {
+            return Err(CliError::new(format!(
+                "`--constant {n}=...`: model `{model}` has no constant `{n}` (its constants: {})",
+                a.system.constants.join(", ")
+            )));
+        }
+        let modes = scene
+            .field_modes(&a.system)
+            .map_err(|e| CliError::new(format!("{}: {e}", scene.file)))?;
+        let spec = scene.spec(&a.system);
         let sp = specialize(&a.system, &spec, &modes)
             .map_err(|e| CliError::new(format!("{}: {e}", scene.file)))?;
         if format == Format::Json {
@@ -77,7 +96,7 @@ pub fn run(
             let v = serde_json::json!({ "system": sp.system, "dropped": dropped });
             out = serde_json::to_string_pretty(&v).map_err(CliError::from)? + "\n";
         } else {
-            let title = format!(
+            let mut title = format!(
                 "Specialization to scene `{}` ({}), modes {}",
                 spec.name,
                 spec.describe(),
@@ -87,6 +106,13 @@ pub fn run(
                     .collect::<Vec<_>>()
                     .join(", ")
             );
+            if !overrides.is_empty() {
+                let given: Vec<String> = overrides
+                    .iter()
+                    .map(|(n, v)| format!("{n} = {v}"))
+                    .collect();
+                let _ = write!(title, ", constants {}", given.join(", "));
+            }
             let _ = match format {
                 Format::Markdown => writeln!(out, "\n## {title}\n"),
                 Format::Latex => writeln!(

@@ -1,14 +1,15 @@
 //! `kanegen bench [--out DIR] [--quick]`: work-precision benchmarks of every
 //! integrator on every seed scene with both models (see
-//! [`crate::workprecision`]); writes `workprecision.csv`, `skipped.csv`,
+//! [`kanegen_engine::workprecision`]); writes `workprecision.csv`, `skipped.csv`,
 //! `modes.csv`, one diagram per scene (`wp-<scene>.png`, `.svg`),
 //! `machine.txt` and `summary.md` into DIR.
 
 use std::path::Path;
 
+use kanegen_engine::seeds::SEEDS;
+use kanegen_engine::workprecision;
+
 use crate::CliError;
-use crate::seeds::SEEDS;
-use crate::workprecision;
 use crate::wpplot;
 
 /// Run the benchmark and write its outputs into `out`.
@@ -22,7 +23,7 @@ pub fn run(out: &Path, quick: bool) -> Result<(), CliError> {
     let res = workprecision::run(quick)?;
     let write = |name: &str, text: &str| {
         let path = out.join(name);
-        crate::atomic::write(&path, text.as_bytes())
+        kanegen_engine::output::write(&path, text.as_bytes())
             .map_err(|e| CliError::new(format!("{}: cannot write: {e}", path.display())))
     };
     write("workprecision.csv", &workprecision::csv(&res))?;

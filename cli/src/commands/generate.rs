@@ -4,9 +4,10 @@ use std::path::Path;
 
 use kanegen::Config;
 
+use kanegen_engine::Scene;
+use kanegen_engine::run as engine;
+
 use crate::CliError;
-use crate::engine;
-use crate::scene::Scene;
 
 /// Print or write the generated kernel source, as `build.rs` would produce
 /// it with [`kanegen::Config`]: the model's fields get `modes` in
@@ -22,6 +23,7 @@ pub fn run(
     modes: &[usize],
     scene: Option<&Path>,
     output: Option<&Path>,
+    overrides: &[(String, f64)],
 ) -> Result<(), CliError> {
     let d = engine::derivation(model)?;
     let fields: Vec<&str> = d.system.fields.iter().map(|f| f.name.as_str()).collect();
@@ -42,19 +44,26 @@ pub fn run(
         .emit_rerun_if_changed(false);
     match scene {
         Some(path) => {
-            let scene = Scene::load(path)?;
+            let mut scene = Scene::load(path)?;
+            scene.set_constants(overrides);
             // Bake only the constants the model has.
-            let values: Vec<(String, f64)> = engine::beam_constants(&scene)
+            let values: Vec<(String, f64)> = scene
+                .constants()
                 .into_iter()
                 .filter(|(n, _)| d.system.constants.contains(n))
                 .collect();
             let values: Vec<(&str, f64)> = values.iter().map(|(n, v)| (n.as_str(), *v)).collect();
-            config
-                .scene(engine::scene_spec(&d.system, &scene))
-                .constants(&values);
+            config.scene(scene.spec(&d.system)).constants(&values);
+        }
+        None if overrides.is_empty() => {
+            config.runtime_constants();
         }
         None => {
-            config.runtime_constants();
+            // Constants given on the command line are baked; the model's
+            // others must all be given then.
+            let values: Vec<(&str, f64)> =
+                overrides.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+            config.constants(&values);
         }
     }
     let generated = config
@@ -67,7 +76,7 @@ pub fn run(
         .collect::<Vec<_>>()
         .join("\n");
     match output {
-        Some(path) => crate::atomic::write(path, code.as_bytes())
+        Some(path) => kanegen_engine::output::write(path, code.as_bytes())
             .map_err(|e| CliError::new(format!("{}: cannot write: {e}", path.display()))),
         None => {
             print!("{code}");

@@ -10,13 +10,12 @@
 //! `--plot`, the map is drawn as `MAP.png` and `MAP.svg` next to `MAP.csv`,
 //! and the summary is written to `MAP.summary.md`.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+use kanegen_engine::validity;
+
 use crate::CliError;
-use crate::commands::validity_map;
 use crate::heatmap;
-use crate::sweep::{self, Record, Table};
 
 /// The command line of `kanegen merge`.
 #[derive(Debug, clap::Args)]
@@ -36,152 +35,24 @@ pub struct Args {
     pub tolerance: String,
 }
 
-fn same_measurement(a: &Record, b: &Record) -> bool {
-    let eq = |x: f64, y: f64| x == y || (x.is_nan() && y.is_nan());
-    eq(a.metric, b.metric) && a.cl_diverged == b.cl_diverged && a.status == b.status
-}
-
-/// Merge the shards.
+/// Merge the shards (and with `--plot`, draw and summarize the map).
 ///
 /// # Errors
-/// An unreadable or malformed CSV, headers or grids that differ, or an
-/// output that cannot be written.
+/// As [`validity::merge`], or a map that cannot be drawn.
 pub fn run(args: &Args) -> Result<(), CliError> {
-    let tol = sweep::parse_tolerance(&args.tolerance)?;
-    let mut first: Option<(Table, PathBuf)> = None;
-    let mut rows: BTreeMap<Vec<usize>, Record> = BTreeMap::new();
-    let (mut read, mut duplicates, mut conflicting) = (0usize, 0usize, 0usize);
-    for path in &args.shards {
-        let t = sweep::read_table(path)?;
-        if t.torn {
-            eprintln!(
-                "warning: {}: ignored a torn last line (an interrupted write)",
-                path.display()
-            );
-        }
-        if let Some((f, fpath)) = &first
-            && t.header != f.header
-        {
-            return Err(CliError {
-                reason: format!(
-                    "{}: its header differs from {}'s: not shards of one sweep",
-                    path.display(),
-                    fpath.display()
-                ),
-                detail: vec![
-                    format!("  {}: {}", fpath.display(), f.header),
-                    format!("  {}: {}", path.display(), t.header),
-                ],
-            });
-        }
-        for r in &t.records {
-            read += 1;
-            if let Some(f) = rows.values().next()
-                && f.grid != r.grid
-            {
-                return Err(CliError::new(format!(
-                    "{}: a row on a {} grid, but the others are on a {} grid: not shards of one sweep",
-                    path.display(),
-                    shape(&r.grid),
-                    shape(&f.grid)
-                )));
-            }
-            match rows.get(&r.index) {
-                Some(old) => {
-                    duplicates += 1;
-                    if !same_measurement(old, r) {
-                        conflicting += 1;
-                    }
-                }
-                None => {
-                    rows.insert(r.index.clone(), r.clone());
-                }
-            }
-        }
-        if first.is_none() {
-            first = Some((t, path.clone()));
-        }
-    }
-    let (mut table, _) = first.expect("at least one shard (clap requires it)");
-    table.records = rows.into_values().collect();
-    table.torn = false;
-
-    let mut text = format!("{}\n", table.header);
-    for r in &table.records {
-        text.push_str(&r.to_line());
-    }
-    crate::atomic::write(&args.output, text.as_bytes())
-        .map_err(|e| CliError::new(format!("{}: cannot write: {e}", args.output.display())))?;
-
-    let grid = table
-        .records
-        .first()
-        .map(|r| r.grid.clone())
-        .unwrap_or_default();
-    let total: usize = grid.iter().product();
-    let mut missing = Vec::new();
-    if !grid.is_empty() {
-        let have: std::collections::BTreeSet<&Vec<usize>> =
-            table.records.iter().map(|r| &r.index).collect();
-        for p in 0..total {
-            let index = if grid.len() == 2 {
-                vec![p / grid[1], p % grid[1]]
-            } else {
-                vec![p]
-            };
-            if !have.contains(&index) {
-                missing.push(index);
-            }
-        }
-    }
-    eprintln!(
-        "merge: {} rows from {} files -> {} points of {} in {}{}",
-        read,
-        args.shards.len(),
-        table.records.len(),
-        total,
-        args.output.display(),
-        if duplicates > 0 {
-            format!(
-                " ({duplicates} duplicates dropped{})",
-                if conflicting > 0 {
-                    format!(", {conflicting} of them with different values: the first file's kept")
-                } else {
-                    String::new()
-                }
-            )
-        } else {
-            String::new()
-        }
-    );
-    if !missing.is_empty() {
-        let shown: Vec<String> = missing
-            .iter()
-            .take(10)
-            .map(|ix| match ix.as_slice() {
-                [i, j] => format!("(i={i}, j={j})"),
-                [i] => format!("(i={i})"),
-                _ => String::new(),
-            })
-            .collect();
-        eprintln!(
-            "warning: {} of {total} points missing: {}{}",
-            missing.len(),
-            shown.join(", "),
-            if missing.len() > 10 { ", ..." } else { "" }
-        );
-    }
+    let m = validity::merge(
+        &args.shards,
+        &args.output,
+        &args.tolerance,
+        &|line: &str| {
+            eprintln!("{line}");
+        },
+    )?;
     if args.plot {
-        if table.records.is_empty() {
-            return Err(CliError::new("merge --plot: no points to draw"));
-        }
+        let (summary, md) = validity::merge_summary(&m, &args.output)?;
         let stem = args.output.with_extension("");
-        heatmap::write(&table, tol, &stem).map_err(CliError::new)?;
-        let summary = validity_map::summary(&table, tol, &grid, Some(&args.output));
+        heatmap::write(&m.table, m.tolerance, &stem).map_err(CliError::new)?;
         print!("{summary}");
-        let md = stem.with_extension("summary.md");
-        crate::atomic::write(&md, summary.as_bytes())
-            .map_err(|e| CliError::new(format!("{}: cannot write: {e}", md.display())))?;
         eprintln!(
             "wrote {}, {} and {}",
             stem.with_extension("png").display(),
@@ -190,11 +61,4 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         );
     }
     Ok(())
-}
-
-fn shape(s: &[usize]) -> String {
-    s.iter()
-        .map(ToString::to_string)
-        .collect::<Vec<_>>()
-        .join("x")
 }

@@ -1,18 +1,18 @@
 //! `kanegen simulate SCENE.toml [-o OUT.csv]`.
 
-use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+use kanegen_engine::output::AtomicFile;
+use kanegen_engine::{CsvSink, Scene, Stop, simulate};
 
 use crate::CliError;
-use crate::atomic::AtomicFile;
-use crate::engine::{self, Stop};
-use crate::scene::Scene;
 
-/// Run one scene and write its CSV (to `output`, or standard output).
+/// Run one scene and stream its CSV (to `output`, or standard output) row
+/// by row as it is computed.
 ///
 /// A run that diverges (a tip displacement beyond the beam length) is not an
 /// error: the rows up to the divergence are written and a warning says when.
-/// A solver failure is an error: the rows computed so far are written to
+/// A solver failure is an error: the rows computed so far land in
 /// `OUT.incomplete.csv` (marked incomplete by its name), and an existing
 /// `OUT.csv` is left untouched, so a failed rerun never destroys a finished
 /// result.
@@ -22,35 +22,46 @@ use crate::scene::Scene;
 /// failure, or an output that cannot be written.
 pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
     let scene = Scene::load(scene_path)?;
-    let history = engine::run(&scene, &|_| {})?;
-    let write = |w: &mut dyn Write| engine::write_csv(w, &history, &scene.solve.outputs);
-    let failed = matches!(history.stop, Some(Stop::SolverFailed { .. }));
-    let incomplete = output.map(incomplete_path);
-    let target = if failed {
-        incomplete.as_deref()
-    } else {
-        output
-    };
-    match target {
+    let system = scene.system()?;
+    let outputs: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
+    let wanted = &scene.solve.outputs;
+    let (summary, incomplete) = match output {
         Some(path) => {
-            let mut f = AtomicFile::create(path)
+            let file = AtomicFile::create(path)
                 .map_err(|e| CliError::new(format!("{}: cannot create: {e}", path.display())))?;
-            write(&mut f)
-                .and_then(|()| f.commit())
-                .map_err(|e| CliError::new(format!("{}: cannot write: {e}", path.display())))?;
+            let cannot =
+                |e: std::io::Error| CliError::new(format!("{}: cannot write: {e}", path.display()));
+            let mut sink = CsvSink::new(file, &outputs, wanted).map_err(cannot)?;
+            let summary = simulate(&scene, &mut sink, &|_| {})?;
+            let file = sink.finish().map_err(cannot)?;
+            if matches!(summary.stop, Some(Stop::SolverFailed { .. })) {
+                let inc = incomplete_path(path);
+                file.commit_as(&inc)
+                    .map_err(|e| CliError::new(format!("{}: cannot write: {e}", inc.display())))?;
+                (summary, Some(inc))
+            } else {
+                file.commit().map_err(cannot)?;
+                (summary, None)
+            }
         }
         None => {
-            let stdout = std::io::stdout();
-            let mut lock = stdout.lock();
-            write(&mut lock).map_err(|e| CliError::new(format!("standard output: {e}")))?;
+            let stdout = std::io::stdout().lock();
+            let mut sink = CsvSink::new(stdout, &outputs, wanted)
+                .map_err(|e| CliError::new(format!("standard output: {e}")))?;
+            let summary = simulate(&scene, &mut sink, &|_| {})?;
+            drop(
+                sink.finish()
+                    .map_err(|e| CliError::new(format!("standard output: {e}")))?,
+            );
+            (summary, None)
         }
-    }
-    match &history.stop {
+    };
+    match &summary.stop {
         None => Ok(()),
         Some(Stop::Diverged { time, reason }) => {
             eprintln!(
                 "warning: the {} model diverged at t = {time} s ({reason}); the rows stop there",
-                history.model
+                summary.model
             );
             eprintln!(
                 "cause: a motion-dependent stiffness made the linearized system unstable (for CL: a spin \
@@ -59,8 +70,8 @@ pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
             );
             Ok(())
         }
-        Some(Stop::SolverFailed { time, message }) => Err(CliError {
-            reason: match &incomplete {
+        Some(Stop::SolverFailed { time, message }) => Err(CliError::with_detail(
+            match &incomplete {
                 Some(p) => format!(
                     "the solver stopped at t = {time} s; the rows computed until then are in {} (incomplete)",
                     p.display()
@@ -69,13 +80,13 @@ pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
                     format!("the solver stopped at t = {time} s; the rows above are incomplete")
                 }
             },
-            detail: vec![message.clone()],
-        }),
+            vec![message.clone()],
+        )),
     }
 }
 
 /// `OUT.csv` -> `OUT.incomplete.csv`.
-fn incomplete_path(path: &Path) -> std::path::PathBuf {
+fn incomplete_path(path: &Path) -> PathBuf {
     let stem = path
         .file_stem()
         .map_or_else(|| "out".into(), |s| s.to_string_lossy().into_owned());

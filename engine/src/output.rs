@@ -1,4 +1,4 @@
-//! Atomic file output: write to a temporary file in the destination's
+//! Output files, atomically: write to a temporary file in the destination's
 //! folder, then rename it over the destination, so that an existing file is
 //! replaced only by a complete new one.
 
@@ -24,31 +24,19 @@ fn pending_remove(tmp: &Path) {
     }
 }
 
-/// Install a Ctrl-C handler: it removes the temporary files of outputs in
-/// progress, says which outputs were not finished (every other output file is
-/// complete, since each is renamed into place only when done), and exits
-/// with status 130.
-pub fn install_interrupt_handler() {
-    let _ = ctrlc::set_handler(|| {
-        let pending: Vec<(PathBuf, PathBuf)> =
-            PENDING.try_lock().map(|p| p.clone()).unwrap_or_default();
-        for (_, tmp) in &pending {
-            let _ = fs::remove_file(tmp);
-        }
-        if pending.is_empty() {
-            eprintln!("interrupted: every output written so far is complete");
-        } else {
-            let names: Vec<String> = pending
-                .iter()
-                .map(|(d, _)| d.display().to_string())
-                .collect();
-            eprintln!(
-                "interrupted: every output written so far is complete; not finished: {}",
-                names.join(", ")
-            );
-        }
-        std::process::exit(130);
-    });
+/// For an interrupt handler: remove the temporary files of the outputs in
+/// progress and return their destinations, which were not finished (every
+/// other output file is complete, since each is renamed into place only
+/// when done). Never blocks: a handler may run while a writer holds the
+/// list, and then gets an empty one.
+#[must_use]
+pub fn abandon_unfinished() -> Vec<PathBuf> {
+    let pending: Vec<(PathBuf, PathBuf)> =
+        PENDING.try_lock().map(|p| p.clone()).unwrap_or_default();
+    for (_, tmp) in &pending {
+        let _ = fs::remove_file(tmp);
+    }
+    pending.into_iter().map(|(d, _)| d).collect()
 }
 
 /// A file being written; [`AtomicFile::commit`] moves it into place.
@@ -88,12 +76,24 @@ impl AtomicFile {
     ///
     /// # Errors
     /// Writing, syncing or renaming failed; the destination is then unchanged.
-    pub fn commit(mut self) -> io::Result<()> {
+    pub fn commit(self) -> io::Result<()> {
+        let dest = self.dest.clone();
+        self.commit_as(&dest)
+    }
+
+    /// Flush, sync and rename to `dest` instead of the destination given at
+    /// creation (a streamed run that failed midway lands in
+    /// `OUT.incomplete.csv`, leaving `OUT.csv` untouched). `dest` must be in
+    /// the same folder.
+    ///
+    /// # Errors
+    /// Writing, syncing or renaming failed; `dest` is then unchanged.
+    pub fn commit_as(mut self, dest: &Path) -> io::Result<()> {
         let out = self.out.take().expect("not yet committed");
         let file = out.into_inner().map_err(io::IntoInnerError::into_error)?;
         file.sync_all()?;
         drop(file);
-        let r = fs::rename(&self.tmp, &self.dest);
+        let r = fs::rename(&self.tmp, dest);
         pending_remove(&self.tmp);
         r
     }

@@ -3,10 +3,10 @@
 use std::fmt::Write;
 use std::time::Duration;
 
-use crate::commands::reproduce::SceneResult;
-use crate::engine::{History, Stop};
 use crate::judge::{self, AxialLoad, Convergence};
-use crate::scene::{SIGNAL_NAMES, Signal};
+use crate::reproduce::SceneResult;
+use crate::run::{History, Stop};
+use kanegen::scene_file::Signal;
 
 /// How the measurement was made.
 #[derive(Clone, Copy, Debug)]
@@ -19,10 +19,10 @@ pub struct RunInfo {
     pub quick: bool,
 }
 
-fn motion_text(motion: &[Signal; 6]) -> String {
+fn motion_text(motion: &[(String, Signal)]) -> String {
     let parts: Vec<String> = motion
         .iter()
-        .zip(SIGNAL_NAMES)
+        .map(|(n, s)| (s, n))
         .filter(|(s, _)| !s.is_zero())
         .map(|(s, n)| match s {
             Signal::Zero => unreachable!(),
@@ -69,15 +69,10 @@ fn stop_text(h: &History) -> String {
 }
 
 fn conv_text(c: &Convergence) -> String {
-    let (a, b) = c.modes;
     format!(
-        "({},{},{}) vs ({},{},{}): {} {:.2} % -> {}",
-        a[0],
-        a[1],
-        a[2],
-        b[0],
-        b[1],
-        b[2],
+        "({}) vs ({}): {} {:.2} % -> {}",
+        counts(&c.modes.0),
+        counts(&c.modes.1),
         c.how,
         100.0 * c.measure,
         if c.converged {
@@ -88,14 +83,21 @@ fn conv_text(c: &Convergence) -> String {
     )
 }
 
+/// Mode counts as `3,3,0` (the model's field order).
+fn counts(modes: &[(String, usize)]) -> String {
+    modes
+        .iter()
+        .map(|(_, c)| c.to_string())
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
 fn work_row(out: &mut String, label: &str, h: &History) {
     let _ = writeln!(
         out,
-        "| {label} | {} | ({},{},{}) | {} | {} | {} | {:.0} |",
+        "| {label} | {} | ({}) | {} | {} | {} | {:.0} |",
         h.model,
-        h.modes[0],
-        h.modes[1],
-        h.modes[2],
+        counts(&h.modes),
         h.method,
         h.work.steps,
         h.work.rhs_evals,
@@ -182,8 +184,8 @@ pub fn render(results: &[SceneResult], info: &RunInfo) -> String {
             "- Scene file: `{}`; motion: {}; initial tip deflection: u2 = {} m, u3 = {} m; t_end = {} s.",
             r.seed.path(),
             motion_text(&r.scene.motion),
-            r.scene.initial.tip_u2,
-            r.scene.initial.tip_u3,
+            r.scene.initial.get("tip_u2"),
+            r.scene.initial.get("tip_u3"),
             r.scene.solve.t_end
         );
         let _ = writeln!(

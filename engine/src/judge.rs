@@ -6,7 +6,7 @@
 //! displacement is the vector `(tip_u2, tip_u3)`; differences and peaks are
 //! its Euclidean norm.
 
-use crate::engine::{History, StiffnessProbe, Stop};
+use crate::run::{History, StiffnessProbe, Stop};
 
 /// CL's error relative to the HDV peak at or below which CL is reliable.
 pub const RELIABLE: f64 = 0.05;
@@ -75,7 +75,7 @@ impl Verdict {
 
 /// The transverse tip displacement norm at each output time.
 fn transverse(h: &History) -> Vec<f64> {
-    h.tips.iter().map(|t| t[1].hypot(t[2])).collect()
+    h.transverse_magnitude()
 }
 
 /// `(max value, its time)` of a series.
@@ -107,12 +107,7 @@ pub fn compare(cl: &History, hdv: &History) -> Comparison {
     let times = &hdv.times[..n];
     let h = transverse(hdv);
     let c = transverse(cl);
-    let diff: Vec<f64> = (0..n)
-        .map(|k| {
-            let (a, b) = (cl.tips[k], hdv.tips[k]);
-            (a[1] - b[1]).hypot(a[2] - b[2])
-        })
-        .collect();
+    let diff: Vec<f64> = (0..n).map(|k| hdv.transverse_difference(cl, k)).collect();
     let hdv_peak = peak(&hdv.times, &h);
     let max_diff = peak(times, &diff);
     Comparison {
@@ -134,14 +129,20 @@ pub fn compare(cl: &History, hdv: &History) -> Comparison {
 /// zero crossings (about its mean), rad/s; `None` with fewer than three.
 #[must_use]
 pub fn mean_frequency(h: &History) -> Option<f64> {
-    let k = if h.tips.iter().map(|t| t[1].abs()).fold(0.0, f64::max)
-        >= h.tips.iter().map(|t| t[2].abs()).fold(0.0, f64::max)
-    {
-        1
-    } else {
-        2
-    };
-    let v: Vec<f64> = h.tips.iter().map(|t| t[k]).collect();
+    let size = |k: usize| h.column_at(k).iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let k = h
+        .transverse
+        .iter()
+        .copied()
+        .fold(None, |best: Option<(usize, f64)>, k| {
+            let s = size(k);
+            match best {
+                Some((_, b)) if b >= s => best,
+                _ => Some((k, s)),
+            }
+        })?
+        .0;
+    let v: Vec<f64> = h.column_at(k);
     let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
     let mut crossings = Vec::new();
     for i in 1..v.len() {
@@ -165,8 +166,8 @@ pub fn mean_frequency(h: &History) -> Option<f64> {
 /// The mode-count check of one model.
 #[derive(Clone, Debug)]
 pub struct Convergence {
-    /// Mode counts `mu` and `mu + 1`.
-    pub modes: ([usize; 3], [usize; 3]),
+    /// Mode counts `mu` and `mu + 1`, by field.
+    pub modes: (Vec<(String, usize)>, Vec<(String, usize)>),
     /// What was measured (relative difference, or relative difference of the
     /// divergence times).
     pub measure: f64,
@@ -179,7 +180,7 @@ pub struct Convergence {
 /// Compare a run with its `mu + 1` counterpart.
 #[must_use]
 pub fn convergence(mu: &History, mu1: &History) -> Convergence {
-    let modes = (mu.modes, mu1.modes);
+    let modes = (mu.modes.clone(), mu1.modes.clone());
     match (mu.diverged_at(), mu1.diverged_at()) {
         (Some(a), Some(b)) => {
             let m = (a - b).abs() / b.max(f64::MIN_POSITIVE);
@@ -194,7 +195,7 @@ pub fn convergence(mu: &History, mu1: &History) -> Convergence {
             let n = mu.times.len().min(mu1.times.len());
             let p = peak(&mu1.times, &transverse(mu1)).0;
             let d = (0..n)
-                .map(|k| (mu.tips[k][1] - mu1.tips[k][1]).hypot(mu.tips[k][2] - mu1.tips[k][2]))
+                .map(|k| mu.transverse_difference(mu1, k))
                 .fold(0.0, f64::max);
             let m = if p > 0.0 { d / p } else { d };
             Convergence {
@@ -457,14 +458,16 @@ pub fn needs_half_motion(cl: &History, hdv: &History) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::Work;
+    use crate::run::Work;
 
     fn hist(f: impl Fn(f64) -> f64) -> History {
         let times: Vec<f64> = (0..=2000).map(|k| k as f64 * 0.01).collect();
         History {
             model: "x".into(),
-            modes: [0, 1, 0],
-            tips: times.iter().map(|t| [0.0, f(*t), 0.0]).collect(),
+            modes: vec![("s".into(), 0), ("u2".into(), 1), ("u3".into(), 0)],
+            outputs: vec!["tip_u1".into(), "tip_u2".into(), "tip_u3".into()],
+            transverse: vec![1, 2],
+            values: times.iter().flat_map(|t| [0.0, f(*t), 0.0]).collect(),
             times,
             stop: None,
             work: Work::default(),

@@ -41,13 +41,13 @@ use std::time::Instant;
 
 use kanegen_runtime::frequencies::SteadyModel;
 
-use crate::CliError;
-use crate::engine::{self, History, Stop};
+use crate::Error;
 use crate::judge;
-use crate::scene::{SIGNAL_NAMES, Scene};
+use crate::run::{self as engine, History, Stop};
+use kanegen::scene_file::Scene;
 
 /// What is measured at each point (CL against HDV, the reference).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Metric {
     /// `max_t |CL - HDV| / max_t |HDV|` of the transverse tip displacement
     /// (dimensionless; CL's history up to its divergence).
@@ -82,6 +82,13 @@ impl Metric {
         .find(|m| m.name() == name)
     }
 
+    /// Every metric, in the order the help lists them.
+    pub const ALL: [Metric; 3] = [
+        Metric::PeakRelativeDifference,
+        Metric::MaxAbsDifference,
+        Metric::FrequencyError,
+    ];
+
     /// Unit for labels.
     #[must_use]
     pub fn unit(self) -> &'static str {
@@ -92,11 +99,22 @@ impl Metric {
     }
 }
 
+impl std::str::FromStr for Metric {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Metric, String> {
+        Metric::from_name(s).ok_or_else(|| {
+            let names: Vec<&str> = Metric::ALL.iter().map(|m| m.name()).collect();
+            format!("unknown metric `{s}`, expected one of {}", names.join(", "))
+        })
+    }
+}
+
 /// Parse a tolerance: a number (`0.05`) or a percentage (`5%`).
 ///
 /// # Errors
 /// Not a positive finite number.
-pub fn parse_tolerance(s: &str) -> Result<f64, CliError> {
+pub fn parse_tolerance(s: &str) -> Result<f64, Error> {
     let t = s.trim();
     let (num, scale) = match t.strip_suffix('%') {
         Some(n) => (n.trim(), 0.01),
@@ -104,7 +122,7 @@ pub fn parse_tolerance(s: &str) -> Result<f64, CliError> {
     };
     match num.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v * scale),
-        _ => Err(CliError::new(format!(
+        _ => Err(Error::new(format!(
             "--tolerance {s}: expected a positive number (0.05) or percentage (5%)"
         ))),
     }
@@ -127,14 +145,14 @@ pub struct Vary {
 }
 
 impl Vary {
-    /// Parse `KEY=START:STOP:COUNT` and check the key against the scene
-    /// format ([`check_key`]).
+    /// Parse `KEY=START:STOP:COUNT` (the key is checked against the scene's
+    /// model by [`check_key`], once the scene is read).
     ///
     /// # Errors
     /// A malformed argument, COUNT 0, a non-finite START or STOP, an unknown
     /// key: one line naming the argument.
-    pub fn parse(arg: &str) -> Result<Vary, CliError> {
-        let bad = |why: &str| CliError::new(format!("--vary {arg}: {why}"));
+    pub fn parse(arg: &str) -> Result<Vary, Error> {
+        let bad = |why: &str| Error::new(format!("--vary {arg}: {why}"));
         let Some((key, range)) = arg.split_once('=') else {
             return Err(bad("expected KEY=START:STOP:COUNT"));
         };
@@ -143,7 +161,7 @@ impl Vary {
         if key.is_empty() || parts.len() != 3 {
             return Err(bad("expected KEY=START:STOP:COUNT"));
         }
-        let num = |what: &str, s: &str| -> Result<f64, CliError> {
+        let num = |what: &str, s: &str| -> Result<f64, Error> {
             match s.parse::<f64>() {
                 Ok(v) if v.is_finite() => Ok(v),
                 Ok(v) => Err(bad(&format!("{what} must be a finite number, got {v}"))),
@@ -161,7 +179,6 @@ impl Vary {
         if count == 1 && start != stop {
             return Err(bad("COUNT 1 needs START = STOP"));
         }
-        check_key(key)?;
         let v = Vary {
             key: key.to_string(),
             start,
@@ -197,30 +214,40 @@ impl Vary {
     }
 }
 
-/// The numeric keys of the scene format (`constants.NAME` is open).
+/// The numeric keys of the scene format for a model: the beam, its
+/// `[modes]` keys, its outputs' `[initial]` values, the solver settings and
+/// its signals' profile parameters (`constants.NAME` is open).
 #[must_use]
-pub fn numeric_keys() -> Vec<String> {
+pub fn numeric_keys(system: &kanegen_runtime::ir::DerivedSystem) -> Vec<String> {
     let mut keys: Vec<String> = [
         "beam.length",
         "beam.mass_per_length",
         "beam.ea",
         "beam.ei_zz",
         "beam.ei_yy",
-        "modes.axial",
-        "modes.u2",
-        "modes.u3",
-        "initial.tip_u2",
-        "initial.tip_u3",
+    ]
+    .iter()
+    .map(|s| (*s).to_string())
+    .collect();
+    for f in &system.fields {
+        keys.push(format!(
+            "modes.{}",
+            kanegen::scene_file::key_for_field(system, f)
+        ));
+    }
+    for o in &system.outputs {
+        keys.push(format!("initial.{}", o.name));
+    }
+    for k in [
         "solve.t_end",
         "solve.rtol",
         "solve.atol",
         "solve.step",
         "solve.output_every",
-    ]
-    .iter()
-    .map(|s| (*s).to_string())
-    .collect();
-    for sig in SIGNAL_NAMES {
+    ] {
+        keys.push(k.to_string());
+    }
+    for sig in &system.signals {
         for p in [
             "final",
             "ramp_time",
@@ -258,8 +285,7 @@ fn levenshtein(a: &str, b: &str) -> usize {
 /// # Errors
 /// `--vary: unknown scene key `KEY` (did you mean `A`, `B`?)`, with the
 /// closest known keys (or, with none close, the keys of its table).
-pub fn check_key(key: &str) -> Result<(), CliError> {
-    let known = numeric_keys();
+pub fn check_key(key: &str, known: &[String]) -> Result<(), Error> {
     if known.iter().any(|k| k == key) {
         return Ok(());
     }
@@ -302,7 +328,7 @@ pub fn check_key(key: &str) -> Result<(), CliError> {
                 .join(", ")
         )
     };
-    Err(CliError::new(format!(
+    Err(Error::new(format!(
         "--vary: unknown scene key `{key}`{hint}"
     )))
 }
@@ -313,6 +339,8 @@ pub fn check_key(key: &str) -> Result<(), CliError> {
 /// A scene file as a TOML value tree, to be instantiated with overrides.
 #[derive(Clone, Debug)]
 pub struct Template {
+    /// The scene as it stands (validated).
+    pub scene: Scene,
     table: toml::Table,
     file: String,
     dir: PathBuf,
@@ -323,14 +351,15 @@ impl Template {
     ///
     /// # Errors
     /// The scene's own error, or a TOML error.
-    pub fn load(path: &Path) -> Result<Template, CliError> {
-        Scene::load(path)?;
+    pub fn load(path: &Path) -> Result<Template, Error> {
+        let scene = Scene::load(path)?;
         let text = std::fs::read_to_string(path)
-            .map_err(|e| CliError::new(format!("{}: cannot read: {e}", path.display())))?;
+            .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
         let table: toml::Table = text
             .parse()
-            .map_err(|e| CliError::new(format!("{}: {e}", path.display())))?;
+            .map_err(|e| Error::new(format!("{}: {e}", path.display())))?;
         Ok(Template {
+            scene,
             table,
             file: path.display().to_string(),
             dir: path.parent().unwrap_or(Path::new(".")).to_path_buf(),
@@ -342,20 +371,20 @@ impl Template {
     /// # Errors
     /// A key whose path crosses a non-table value, or a value the scene
     /// format refuses (its message, without the line of the rewritten text).
-    pub fn scene_with(&self, overrides: &[(&str, f64)]) -> Result<Scene, CliError> {
+    pub fn scene_with(&self, overrides: &[(&str, f64)]) -> Result<Scene, Error> {
         let mut table = self.table.clone();
         let mut label = Vec::new();
         for (key, value) in overrides {
             set_key(&mut table, key, *value)
-                .map_err(|why| CliError::new(format!("--vary {key}: {}: {why}", self.file)))?;
+                .map_err(|why| Error::new(format!("--vary {key}: {}: {why}", self.file)))?;
             label.push(format!("{key}={value}"));
         }
         let text = toml::to_string(&table)
-            .map_err(|e| CliError::new(format!("{}: cannot rewrite: {e}", self.file)))?;
+            .map_err(|e| Error::new(format!("{}: cannot rewrite: {e}", self.file)))?;
         let shown = format!("{} [{}]", self.file, label.join(", "));
         Scene::parse(&text, &shown, &self.dir).map_err(|mut e| {
             e.position = None;
-            CliError::new(format!("--vary: {e}"))
+            Error::new(format!("--vary: {e}"))
         })
     }
 }
@@ -403,15 +432,15 @@ impl Grid {
     ///
     /// # Errors
     /// No axis, more than two, or the same key twice.
-    pub fn new(axes: Vec<Vary>) -> Result<Grid, CliError> {
+    pub fn new(axes: Vec<Vary>) -> Result<Grid, Error> {
         if axes.is_empty() || axes.len() > 2 {
-            return Err(CliError::new(format!(
+            return Err(Error::new(format!(
                 "--vary: give one or two keys, got {}",
                 axes.len()
             )));
         }
         if axes.len() == 2 && axes[0].key == axes[1].key {
-            return Err(CliError::new(format!(
+            return Err(Error::new(format!(
                 "--vary: `{}` is given twice",
                 axes[0].key
             )));
@@ -472,17 +501,17 @@ impl Shard {
     ///
     /// # Errors
     /// Malformed, N = 0, or K outside 1..=N.
-    pub fn parse(s: &str) -> Result<Shard, CliError> {
+    pub fn parse(s: &str) -> Result<Shard, Error> {
         let parsed = s
             .split_once('/')
             .and_then(|(k, n)| Some((k.trim().parse().ok()?, n.trim().parse().ok()?)));
         let Some((k, n)) = parsed else {
-            return Err(CliError::new(format!(
+            return Err(Error::new(format!(
                 "--shard {s}: expected K/N with whole numbers, e.g. 3/8"
             )));
         };
         if n == 0 || k == 0 || k > n {
-            return Err(CliError::new(format!(
+            return Err(Error::new(format!(
                 "--shard {s}: K must be between 1 and N = {n}"
             )));
         }
@@ -812,8 +841,8 @@ impl Record {
 // ---------------------------------------------------------------------------
 // Measuring one point
 
-fn peaks(scene: &Scene) -> Result<(usize, f64, f64), CliError> {
-    let motion = engine::motion(scene)?;
+fn peaks(scene: &Scene) -> Result<(usize, f64, f64), Error> {
+    let motion = engine::motion(scene, &*scene.system()?)?;
     let samples = 2000;
     let mut spin = [0.0f64; 3];
     let mut accel = f64::NEG_INFINITY;
@@ -833,7 +862,7 @@ fn peaks(scene: &Scene) -> Result<(usize, f64, f64), CliError> {
     Ok((axis, peak, accel))
 }
 
-fn predictors(scene: &Scene) -> Result<Predictors, CliError> {
+fn predictors(scene: &Scene) -> Result<Predictors, Error> {
     let mut p = Predictors::default();
     let probe = engine::stiffness_probe(scene, 400)?;
     if !probe.times.is_empty() {
@@ -843,24 +872,24 @@ fn predictors(scene: &Scene) -> Result<Predictors, CliError> {
     let (axis, peak_spin, peak_accel) = peaks(scene)?;
     p.peak_spin = peak_spin;
     p.peak_accel = peak_accel;
-    let steady = |model: &str| -> Result<SteadyModel, CliError> {
+    let steady = |model: &str| -> Result<SteadyModel, Error> {
         let mut s = scene.clone();
         s.model = model.to_string();
         let a = engine::assemble(&s)?;
-        let constants: BTreeMap<String, f64> = engine::beam_constants(&s).into_iter().collect();
+        let constants: BTreeMap<String, f64> = s.constants().into_iter().collect();
         SteadyModel::from_system(&a.system, constants)
-            .map_err(|e| CliError::new(format!("{}: eigen-analysis: {e}", scene.file)))
+            .map_err(|e| Error::new(format!("{}: eigen-analysis: {e}", scene.file)))
     };
     if peak_spin > 0.0 {
         p.critical_speed = steady("cl")?
             .critical_spin_speed(axis, 4.0 * peak_spin)
-            .map_err(|e| CliError::new(format!("{}: critical speed: {e}", scene.file)))?
+            .map_err(|e| Error::new(format!("{}: critical speed: {e}", scene.file)))?
             .unwrap_or(f64::INFINITY);
     }
     if peak_accel > 0.0 {
         p.buckling_accel = steady("hdv")?
             .buckling_acceleration(0, 4.0 * peak_accel)
-            .map_err(|e| CliError::new(format!("{}: buckling: {e}", scene.file)))?
+            .map_err(|e| Error::new(format!("{}: buckling: {e}", scene.file)))?
             .unwrap_or(f64::INFINITY);
     }
     Ok(p)
@@ -885,7 +914,7 @@ pub fn measure(
     index: Vec<usize>,
     values: Vec<f64>,
     grid: Vec<usize>,
-) -> Result<Record, CliError> {
+) -> Result<Record, Error> {
     let started = Instant::now();
     let with = |m: &str| {
         let mut s = scene.clone();
@@ -952,10 +981,10 @@ pub struct Table {
 ///
 /// # Errors
 /// Unreadable, no header, a bad header, or a bad line before the last.
-pub fn read_table(path: &Path) -> Result<Table, CliError> {
+pub fn read_table(path: &Path) -> Result<Table, Error> {
     let text = std::fs::read_to_string(path)
-        .map_err(|e| CliError::new(format!("{}: cannot read: {e}", path.display())))?;
-    let at = |what: String| CliError::new(format!("{}: {what}", path.display()));
+        .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+    let at = |what: String| Error::new(format!("{}: {what}", path.display()));
     let Some(nl) = text.find('\n') else {
         return Err(at("no header line".into()));
     };
@@ -1068,13 +1097,20 @@ mod tests {
             ("motion.w3.final=nan:2:3", "START must be a finite number"),
             ("motion.w3.final=1:inf:3", "STOP must be a finite number"),
             ("motion.w3.final=1:2", "expected KEY=START:STOP:COUNT"),
-            ("motion.w3.finl=1:2:3", "did you mean `motion.w3.final`"),
             ("modes.u2=1:2:3", "takes whole numbers"),
         ] {
             let e = Vary::parse(arg).unwrap_err();
             assert!(e.reason.contains(msg), "{arg}: {}", e.reason);
         }
         assert!(Vary::parse("constants.R=0:1:2").is_ok());
+        // Keys are checked against the model's names.
+        let hdv = kanegen::scene_file::derived_system("hdv").unwrap();
+        let known = numeric_keys(&hdv);
+        let e = check_key("motion.w3.finl", &known).unwrap_err();
+        assert!(e.reason.contains("did you mean `motion.w3.final`"), "{}", e.reason);
+        assert!(check_key("modes.axial", &known).is_ok());
+        assert!(check_key("initial.tip_u3", &known).is_ok());
+        assert!(check_key("constants.R", &known).is_ok());
     }
 
     #[test]

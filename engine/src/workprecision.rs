@@ -35,10 +35,10 @@ use kanegen_runtime::profile::Motion;
 use kanegen_runtime::system::Outputs;
 use nalgebra::DVector;
 
-use crate::CliError;
-use crate::engine;
-use crate::scene::Scene;
+use crate::Error;
+use crate::run as engine;
 use crate::seeds::{SEEDS, Seed};
+use kanegen::scene_file::Scene;
 
 /// The machine and build a result was measured on.
 #[derive(Clone, Debug)]
@@ -165,7 +165,7 @@ pub struct Reference {
     /// Model.
     pub model: &'static str,
     /// Mode counts `[axial, u2, u3]`.
-    pub modes: [usize; 3],
+    pub modes: Vec<usize>,
     /// End of the compared window, s.
     pub t_end: f64,
     /// Why the window is shorter than the scene's, if it is.
@@ -192,7 +192,7 @@ pub struct ModeRow {
     /// Model.
     pub model: &'static str,
     /// Mode counts `[axial, u2, u3]`.
-    pub modes: [usize; 3],
+    pub modes: Vec<usize>,
     /// Error against the converged mode count (same definition as above).
     pub error: f64,
     /// Median solve time, s (DOP853 at `rtol = 1e-9`).
@@ -241,59 +241,28 @@ struct Prepared {
     output_every: f64,
 }
 
-fn field_slot(name: &str, direction: Option<u8>) -> Option<usize> {
-    match name {
-        "u2" => Some(1),
-        "u3" => Some(2),
-        "u1" | "s" => Some(0),
-        _ => direction.map(usize::from).filter(|d| *d < 3),
-    }
-}
-
-fn prepare(scene: &Scene, t_end: f64) -> Result<Prepared, CliError> {
+fn prepare(scene: &Scene, t_end: f64) -> Result<Prepared, Error> {
     let a = engine::assemble(scene)?;
     let n = a.system.coordinate_count();
     let names = a.system.output_names().to_vec();
-    let mut tips = Vec::new();
-    for (slot, name) in [(1usize, "tip_u2"), (2, "tip_u3")] {
-        if scene.modes.as_array()[slot] > 0
-            && let Some(i) = names.iter().position(|o| *o == name)
-        {
-            tips.push(i);
-        }
-    }
+    // The transverse outputs whose field has modes.
+    let tips: Vec<usize> = a
+        .transverse_outputs()
+        .into_iter()
+        .filter(|k| {
+            kanegen::scene_file::linear_field_of(&a.derived, &names[*k])
+                .is_ok_and(|f| a.first_mode(&f).is_some())
+        })
+        .collect();
     if tips.is_empty() {
-        return Err(CliError::new(format!(
+        return Err(Error::new(format!(
             "{}: no transverse tip output to compare",
             scene.file
         )));
     }
-    let mut y0 = DVector::zeros(2 * n);
     let mut buf = vec![0.0; names.len()];
-    for (slot, tip) in [(1usize, scene.initial.tip_u2), (2, scene.initial.tip_u3)] {
-        if tip == 0.0 {
-            continue;
-        }
-        let offset = a
-            .derived
-            .fields
-            .iter()
-            .find(|f| field_slot(&f.name, f.direction) == Some(slot))
-            .and_then(|f| {
-                a.system
-                    .coordinate_layout()
-                    .iter()
-                    .find(|b| b.field == f.name)
-            })
-            .map(|b| b.offset)
-            .ok_or_else(|| CliError::new(format!("{}: no mode for the initial tip", scene.file)))?;
-        let mut unit = DVector::zeros(2 * n);
-        unit[offset] = 1.0;
-        a.system.outputs_inplace(&unit, &mut buf);
-        let name = if slot == 1 { "tip_u2" } else { "tip_u3" };
-        let k = names.iter().position(|o| *o == name).unwrap_or(0);
-        y0[offset] = tip / buf[k];
-    }
+    let y0 = engine::initial_state(scene, &a, &mut buf)?;
+    let _ = n;
     Ok(Prepared {
         system: a.system,
         y0,
@@ -467,15 +436,16 @@ impl Plan {
 
 /// The scene of a seed with a model (and optionally other bending mode
 /// counts: every bending field that has modes gets `bending`).
-fn seed_scene(seed: &Seed, model: &str, bending: Option<usize>) -> Result<Scene, CliError> {
+fn seed_scene(seed: &Seed, model: &str, bending: Option<usize>) -> Result<Scene, Error> {
     let mut s = Scene::parse(seed.text, &seed.path(), Path::new("."))?;
     s.model = model.to_string();
     if let Some(n) = bending {
-        if s.modes.u2 > 0 {
-            s.modes.u2 = n;
-        }
-        if s.modes.u3 > 0 {
-            s.modes.u3 = n;
+        let system = s.system()?;
+        for f in system.fields.iter().filter(|f| f.family == "bending") {
+            let key = kanegen::scene_file::key_for_field(&system, f);
+            if s.modes.get(&key).is_some_and(|c| c > 0) {
+                s.modes.set(&key, n);
+            }
         }
     }
     Ok(s)
@@ -484,7 +454,7 @@ fn seed_scene(seed: &Seed, model: &str, bending: Option<usize>) -> Result<Scene,
 /// The compared window: the scene's end, or (for a diverging run) the last
 /// output time before the transverse tip exceeds `L` (as `simulate`).
 /// Also returns the peak state magnitude (the atol scale).
-fn window(scene: &Scene, quick: bool) -> Result<(f64, Option<String>, f64), CliError> {
+fn window(scene: &Scene, quick: bool) -> Result<(f64, Option<String>, f64), Error> {
     let t_full = if quick {
         scene.solve.t_end.min(2.0)
     } else {
@@ -501,10 +471,10 @@ fn window(scene: &Scene, quick: bool) -> Result<(f64, Option<String>, f64), CliE
             let mut q = prepare(scene, p.times[i.saturating_sub(2).max(1)])?;
             q.times.truncate(i.saturating_sub(1).max(2));
             let (run, _) = solve_robust(&q, 1e-10, 1e-2)
-                .map_err(|e| CliError::new(format!("pilot run failed: {e}")))?;
+                .map_err(|e| Error::new(format!("pilot run failed: {e}")))?;
             (run.tips, run.y_peak, Some(i))
         }
-        Err(e) => return Err(CliError::new(format!("pilot run failed: {e}"))),
+        Err(e) => return Err(Error::new(format!("pilot run failed: {e}"))),
     };
     let first_over = tips
         .chunks(k)
@@ -523,7 +493,7 @@ fn window(scene: &Scene, quick: bool) -> Result<(f64, Option<String>, f64), CliE
             )
         }
         Some(_) => {
-            return Err(CliError::new(format!(
+            return Err(Error::new(format!(
                 "{}: the {} run leaves L at once",
                 scene.file, scene.model
             )));
@@ -538,17 +508,17 @@ type RefRun = (Vec<f64>, Method, f64, Option<f64>, f64);
 /// A reference: DOP853 at `rtol` (SDIRK4 where DOP853 detects stiffness),
 /// checked at `rtol / 10`. Returns the tips, the method and rtol used, the
 /// self-consistency and the median time.
-fn reference(p: &Prepared, scale: f64, quick: bool) -> Result<RefRun, CliError> {
+fn reference(p: &Prepared, scale: f64, quick: bool) -> Result<RefRun, Error> {
     let rtol = if quick { 1e-11 } else { 1e-12 };
     let (_, method) = solve_robust(p, rtol, scale)
-        .map_err(|e| CliError::new(format!("reference run failed: {e}")))?;
+        .map_err(|e| Error::new(format!("reference run failed: {e}")))?;
     let rtol = if method == Method::Dop853 {
         rtol
     } else {
         rtol.max(1e-11)
     };
     let run = solve_once(p, &options(method, rtol, scale))
-        .map_err(|e| CliError::new(format!("reference run failed: {e}")))?;
+        .map_err(|e| Error::new(format!("reference run failed: {e}")))?;
     let median = run.wall.as_secs_f64();
     let check = solve_once(p, &options(method, rtol / 10.0, scale))
         .ok()
@@ -562,7 +532,7 @@ fn reference(p: &Prepared, scale: f64, quick: bool) -> Result<RefRun, CliError> 
 ///
 /// # Errors
 /// A seed scene that cannot be parsed.
-pub fn run(quick: bool) -> Result<Results, CliError> {
+pub fn run(quick: bool) -> Result<Results, Error> {
     let started = Instant::now();
     let plan = Plan::new(quick);
     let machine = Machine::detect();
@@ -606,24 +576,26 @@ fn run_case(
     seed: &'static Seed,
     model: &'static str,
     quick: bool,
-) -> Result<(), CliError> {
+) -> Result<(), Error> {
     let mut scene = seed_scene(seed, model, None)?;
     if quick {
-        scene.modes.u2 = scene.modes.u2.min(2);
+        if let Some(c) = scene.modes.get("u2") {
+            scene.modes.set("u2", c.min(2));
+        }
     }
     let (t_end, cut, _) = window(&scene, quick)?;
     let p = prepare(&scene, t_end)?;
     // The state's scale within the window (a diverging run's full-length
     // peak would make atol meaningless).
-    let (pilot, _) = solve_robust(&p, 1e-10, 1e-2)
-        .map_err(|e| CliError::new(format!("pilot run failed: {e}")))?;
+    let (pilot, _) =
+        solve_robust(&p, 1e-10, 1e-2).map_err(|e| Error::new(format!("pilot run failed: {e}")))?;
     let scale = 1e-3 * pilot.y_peak.max(1e-12);
     let (ref_tips, ref_method, rtol, consistency, ref_time) = reference(&p, scale, quick)?;
     let peak = ref_tips.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     res.references.push(Reference {
         scene: seed.id,
         model,
-        modes: scene.modes.as_array(),
+        modes: counts_of(&scene.modes),
         t_end,
         cut,
         method: method_name(ref_method),
@@ -727,7 +699,7 @@ fn run_case(
     let pr = prepare(&ref_scene, t_end)?;
     let mode_rtol = if quick { 1e-8 } else { 1e-9 };
     let (conv, _) = solve_robust(&pr, mode_rtol / 100.0, scale)
-        .map_err(|e| CliError::new(format!("converged-mode reference failed: {}", short(&e))))?;
+        .map_err(|e| Error::new(format!("converged-mode reference failed: {}", short(&e))))?;
     for &n in &plan.mode_counts {
         let s = seed_scene(seed, model, Some(n))?;
         let pn = prepare(&s, t_end)?;
@@ -739,7 +711,7 @@ fn run_case(
             res.modes.push(ModeRow {
                 scene: seed.id,
                 model,
-                modes: s.modes.as_array(),
+                modes: counts_of(&s.modes),
                 error: rel_error(&run.tips, &conv.tips),
                 time_median: median,
                 time_min: min,
@@ -813,12 +785,10 @@ pub fn modes_csv(res: &Results) -> String {
     );
     for r in &res.modes {
         s.push_str(&format!(
-            "{},{},{},{},{},{:e},{:e},{:e},{},{},{}\n",
+            "{},{},{},{:e},{:e},{:e},{},{},{}\n",
             r.scene,
             r.model,
-            r.modes[0],
-            r.modes[1],
-            r.modes[2],
+            join_counts(&r.modes),
             r.error,
             r.time_median,
             r.time_min,
@@ -885,12 +855,10 @@ pub fn summary(res: &Results, command: &str) -> String {
     s.push_str("## References\n\n| scene | model | modes (a,u2,u3) | window (s) | reference | self-consistency | peak tip (m) | ref time (1 run) |\n|---|---|---|---|---|---|---|---|\n");
     for r in &res.references {
         s.push_str(&format!(
-            "| {} | {} | {},{},{} | {}{} | {} rtol={:.0e} | {} | {:.3e} | {} |\n",
+            "| {} | {} | {} | {}{} | {} rtol={:.0e} | {} | {:.3e} | {} |\n",
             r.scene,
             r.model,
-            r.modes[0],
-            r.modes[1],
-            r.modes[2],
+            join_counts(&r.modes),
             r.t_end,
             if r.cut.is_some() { " (cut)" } else { "" },
             r.method,
@@ -936,12 +904,10 @@ pub fn summary(res: &Results, command: &str) -> String {
     ));
     for m in &res.modes {
         s.push_str(&format!(
-            "| {} | {} | {},{},{} | {:.2e} | {} | {} |\n",
+            "| {} | {} | {} | {:.2e} | {} | {} |\n",
             m.scene,
             m.model,
-            m.modes[0],
-            m.modes[1],
-            m.modes[2],
+            join_counts(&m.modes),
             m.error,
             ms(m.time_median),
             m.rhs_evals
@@ -980,4 +946,16 @@ mod tests {
     fn machine_line_names_the_profile() {
         assert!(Machine::detect().line().contains("build profile"));
     }
+}
+
+/// Mode counts in the model's field order, for the tables.
+fn counts_of(modes: &kanegen::scene_file::Modes) -> Vec<usize> {
+    modes.counts.iter().map(|(_, c)| *c).collect()
+}
+
+fn join_counts(c: &[usize]) -> String {
+    c.iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(",")
 }

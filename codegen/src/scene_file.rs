@@ -1,7 +1,15 @@
-//! Scene files: loading, validation and the typed [`Scene`].
+//! Scene files: loading, validation and the typed [`Scene`], the one scene
+//! concept that `kanegen simulate` runs and that a build script
+//! specializes kernels to ([`crate::Config::scene_file`],
+//! [`Scene::spec`]).
 //!
 //! A scene is a TOML file (the format of issue 5, a contract: extend it,
-//! don't change it):
+//! don't change it). Its `[modes]`, `[motion]`, `[initial]` and
+//! `solve.outputs` keys are names from the model's description: field
+//! names (or the name of a mode family that exactly one field uses, so
+//! that the shipped models' axial field, `s` in HDV and `u1` in CL, is
+//! `axial`), signal names and output names. The file is therefore
+//! validated against the derived model:
 //!
 //! ```toml
 //! model = "hdv"                 # "cl", "hdv", or a path to a description file
@@ -30,19 +38,104 @@
 //! Every problem is reported as a [`SceneError`] naming the file, the line
 //! and column, the dotted key and what was expected.
 
+use kanegen_runtime::ir::{DerivedSystem, FieldInfo};
 use kanegen_runtime::profile::{TableError, TableProfile};
 use serde::Deserialize;
+use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
 use toml::Spanned;
 use toml::de::{DeTable, DeValue};
 
-/// The names of the six motion signals, in the order of the derived systems.
-pub const SIGNAL_NAMES: [&str; 6] = ["w1", "w2", "w3", "v1", "v2", "v3"];
+/// The derived term table of a model (`cl`, `hdv` or a description path),
+/// derived once per model and process: scenes are validated against it,
+/// and every run of a sweep shares it.
+///
+/// # Errors
+/// The generator's error (unknown model, unreadable file, a located
+/// problem of the description).
+pub fn derived_system(model: &str) -> Result<Arc<DerivedSystem>, crate::Error> {
+    static CACHE: OnceLock<Mutex<HashMap<String, Arc<DerivedSystem>>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    if let Some(d) = cache.lock().ok().and_then(|c| c.get(model).cloned()) {
+        return Ok(d);
+    }
+    let system = Arc::new(crate::derive_model(model)?.system);
+    if let Ok(mut c) = cache.lock() {
+        c.insert(model.to_string(), system.clone());
+    }
+    Ok(system)
+}
 
-/// The output names a scene may ask for, in CSV column order.
-pub const OUTPUT_NAMES: [&str; 3] = ["tip_u1", "tip_u2", "tip_u3"];
+/// The field a `[modes]` key counts: the field of that name, else the one
+/// field whose mode family has that name (`axial` in the shipped models).
+#[must_use]
+pub fn field_for_key<'a>(system: &'a DerivedSystem, key: &str) -> Option<&'a FieldInfo> {
+    if let Some(f) = system.fields.iter().find(|f| f.name == key) {
+        return Some(f);
+    }
+    let mut by_family = system.fields.iter().filter(|f| f.family == key);
+    match (by_family.next(), by_family.next()) {
+        (Some(f), None) => Some(f),
+        _ => None,
+    }
+}
+
+/// The `[modes]` key a scene file uses for a field: the family name where
+/// it names this field alone (the shipped models' `axial`), else the
+/// field's name.
+#[must_use]
+pub fn key_for_field(system: &DerivedSystem, field: &FieldInfo) -> String {
+    match field_for_key(system, &field.family) {
+        Some(f) if f.name == field.name => field.family.clone(),
+        _ => field.name.clone(),
+    }
+}
+
+/// The field that carries an output linearly (`tip_u2` is carried by the
+/// field `u2`; HDV's `tip_u1` by the stretch `s`, its bending shortening
+/// being quadratic): the field whose first mode an `[initial]` value sets.
+///
+/// # Errors
+/// The model has no such output, or it is linear in no field or in several.
+pub fn linear_field_of(system: &DerivedSystem, output: &str) -> Result<String, String> {
+    let Some(o) = system.outputs.iter().find(|o| o.name == output) else {
+        return Err(format!("model `{}` has no output `{output}`", system.model));
+    };
+    let mut fields: Vec<&str> = o
+        .terms
+        .iter()
+        .filter(|t| t.coordinates.len() == 1 && t.coordinates[0].order == 0)
+        .map(|t| t.coordinates[0].field.as_str())
+        .collect();
+    fields.sort_unstable();
+    fields.dedup();
+    match fields.as_slice() {
+        [f] => Ok((*f).to_string()),
+        [] => Err(format!("output `{output}` is linear in no field")),
+        many => Err(format!(
+            "output `{output}` is linear in several fields ({}), so one initial value cannot set it",
+            many.join(", ")
+        )),
+    }
+}
+
+/// The fields an output depends on at all (linearly or quadratically).
+#[must_use]
+pub fn fields_of_output(system: &DerivedSystem, output: &str) -> Vec<String> {
+    let mut fields: Vec<String> = system
+        .outputs
+        .iter()
+        .filter(|o| o.name == output)
+        .flat_map(|o| o.terms.iter())
+        .flat_map(|t| t.coordinates.iter().map(|c| c.field.clone()))
+        .collect();
+    fields.sort_unstable();
+    fields.dedup();
+    fields
+}
 
 /// The profile kinds a motion signal may have.
 pub const PROFILE_KINDS: [&str; 7] = [
@@ -99,28 +192,42 @@ pub struct Beam {
     pub ei_yy: f64,
 }
 
-/// Mode counts per displacement direction.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Mode counts by `[modes]` key, in the model's field order.
+#[derive(Clone, Debug, PartialEq, Eq, Default)]
 pub struct Modes {
-    /// Modes of the field in direction `a1` (CL: `u1`, HDV: the stretch `s`).
-    pub axial: usize,
-    /// Modes of `u2` (bending in the `a1 a2` plane).
-    pub u2: usize,
-    /// Modes of `u3` (bending in the `a1 a3` plane).
-    pub u3: usize,
+    /// `(key as written in the scene, count)`; the key is a field name, or
+    /// a mode family that one field alone uses (see [`field_for_key`]).
+    pub counts: Vec<(String, usize)>,
 }
 
 impl Modes {
-    /// The counts as `[axial, u2, u3]`.
+    /// The count given under `key`, if any.
     #[must_use]
-    pub fn as_array(&self) -> [usize; 3] {
-        [self.axial, self.u2, self.u3]
+    pub fn get(&self, key: &str) -> Option<usize> {
+        self.counts.iter().find(|(k, _)| k == key).map(|(_, c)| *c)
+    }
+
+    /// The count of a model's field (by its key or name); 0 if not given.
+    #[must_use]
+    pub fn of_field(&self, system: &DerivedSystem, field: &str) -> usize {
+        self.counts
+            .iter()
+            .find(|(k, _)| field_for_key(system, k).is_some_and(|f| f.name == field))
+            .map_or(0, |(_, c)| *c)
+    }
+
+    /// Set the count under `key` (added if missing).
+    pub fn set(&mut self, key: &str, count: usize) {
+        match self.counts.iter_mut().find(|(k, _)| k == key) {
+            Some(slot) => slot.1 = count,
+            None => self.counts.push((key.to_string(), count)),
+        }
     }
 
     /// Total number of generalized coordinates.
     #[must_use]
     pub fn total(&self) -> usize {
-        self.axial + self.u2 + self.u3
+        self.counts.iter().map(|(_, c)| c).sum()
     }
 }
 
@@ -219,13 +326,25 @@ impl Signal {
     }
 }
 
-/// Initial tip deflections (the first mode of the field, scaled).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+/// Initial values by output name: `tip_u2 = 0.1` sets the first mode of
+/// the field that carries `tip_u2` linearly ([`linear_field_of`]) so that
+/// the output starts at 0.1.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Initial {
-    /// Tip deflection in `a2`, m, carried by the first `u2` mode.
-    pub tip_u2: f64,
-    /// Tip deflection in `a3`, m, carried by the first `u3` mode.
-    pub tip_u3: f64,
+    /// `(output name, value)`, in the model's output order; outputs not
+    /// named start at zero.
+    pub values: Vec<(String, f64)>,
+}
+
+impl Initial {
+    /// The initial value of an output (0 if not given).
+    #[must_use]
+    pub fn get(&self, output: &str) -> f64 {
+        self.values
+            .iter()
+            .find(|(k, _)| k == output)
+            .map_or(0.0, |(_, v)| *v)
+    }
 }
 
 /// How to integrate.
@@ -243,7 +362,8 @@ pub struct Solve {
     pub step: Option<f64>,
     /// Output interval, s.
     pub output_every: f64,
-    /// Wanted outputs, in CSV column order (a subset of [`OUTPUT_NAMES`]).
+    /// Wanted outputs by name, in the model's output order (the CSV column
+    /// order).
     pub outputs: Vec<String>,
 }
 
@@ -259,8 +379,9 @@ pub struct Scene {
     pub beam: Beam,
     /// Mode counts.
     pub modes: Modes,
-    /// The six motion signals, `w1 w2 w3 v1 v2 v3`.
-    pub motion: [Signal; 6],
+    /// The motion signals the scene gives, by the model's signal names, in
+    /// the model's order; a signal not listed is identically zero.
+    pub motion: Vec<(String, Signal)>,
     /// Initial condition.
     pub initial: Initial,
     /// Integration settings.
@@ -294,11 +415,148 @@ impl Scene {
     /// # Errors
     /// A [`SceneError`] for any invalid content.
     pub fn parse(text: &str, file: &str, dir: &Path) -> Result<Scene, SceneError> {
-        let ctx = Ctx { text, file };
+        let ctx = Ctx {
+            text,
+            file,
+            doc: None,
+        };
         let doc = DeTable::parse(text).map_err(|e| ctx.toml_error(&e, None))?;
         let raw: RawScene =
             toml::from_str(text).map_err(|e| ctx.toml_error(&e, Some(doc.get_ref())))?;
+        let ctx = Ctx {
+            doc: Some(doc.get_ref()),
+            ..ctx
+        };
         ctx.validate(raw, dir)
+    }
+
+    /// The derived term table of the scene's model (cached per process).
+    ///
+    /// # Errors
+    /// The model cannot be derived (it was derivable when the scene was
+    /// loaded, so only a description file changed since can fail).
+    pub fn system(&self) -> Result<Arc<DerivedSystem>, crate::Error> {
+        derived_system(&self.model)
+    }
+
+    /// The profile of a signal (zero if the scene does not give it).
+    #[must_use]
+    pub fn signal(&self, name: &str) -> Signal {
+        self.motion
+            .iter()
+            .find(|(n, _)| n == name)
+            .map_or(Signal::Zero, |(_, s)| s.clone())
+    }
+
+    /// The scene's constants: the beam properties under the shipped models'
+    /// names (`L`, `rho`, `EA`, `EIzz`, `EIyy`), then its `[constants]`
+    /// table (which may override them).
+    #[must_use]
+    pub fn constants(&self) -> Vec<(String, f64)> {
+        let b = &self.beam;
+        let mut c: Vec<(String, f64)> = [
+            ("L", b.length),
+            ("rho", b.mass_per_length),
+            ("EA", b.ea),
+            ("EIzz", b.ei_zz),
+            ("EIyy", b.ei_yy),
+        ]
+        .into_iter()
+        .map(|(n, v)| (n.to_string(), v))
+        .collect();
+        for (n, v) in &self.constants {
+            c.retain(|(m, _)| m != n);
+            c.push((n.clone(), *v));
+        }
+        c
+    }
+
+    /// Set (or override) constants of the model, as `--constant NAME=VALUE`
+    /// does.
+    pub fn set_constants(&mut self, overrides: &[(String, f64)]) {
+        for (n, v) in overrides {
+            self.constants.retain(|(m, _)| m != n);
+            self.constants.push((n.clone(), *v));
+        }
+    }
+
+    /// A Rust identifier fragment naming the scene (from the file stem):
+    /// what names its generated kernel type.
+    #[must_use]
+    pub fn ident(&self) -> String {
+        let stem = Path::new(&self.file)
+            .file_stem()
+            .map_or_else(|| "scene".to_string(), |s| s.to_string_lossy().into_owned());
+        let mut name: String = stem
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() {
+                    c.to_ascii_lowercase()
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        if name.is_empty() || name.starts_with(|c: char| c.is_ascii_digit()) {
+            name.insert_str(0, "scene_");
+        }
+        name
+    }
+
+    /// The mode counts by field name of `system` (the scene's own model, or
+    /// another with the same `[modes]` keys, as `validity-map` runs CL and
+    /// HDV on one scene).
+    ///
+    /// # Errors
+    /// A field of the model that no `[modes]` key counts.
+    pub fn field_modes(&self, system: &DerivedSystem) -> Result<Vec<(String, usize)>, String> {
+        system
+            .fields
+            .iter()
+            .map(|f| {
+                self.modes
+                    .counts
+                    .iter()
+                    .find(|(k, _)| field_for_key(system, k).is_some_and(|g| g.name == f.name))
+                    .map(|(_, c)| (f.name.clone(), *c))
+                    .ok_or_else(|| {
+                        format!(
+                            "model `{}`: no `[modes]` entry counts its field `{}` (give `{}`)",
+                            system.model,
+                            f.name,
+                            key_for_field(system, f)
+                        )
+                    })
+            })
+            .collect()
+    }
+
+    /// What the generator's specialization needs to know about the scene:
+    /// the class of each signal (zero, constant, constant rate,
+    /// time-varying), the wanted outputs and the fields that start nonzero.
+    #[must_use]
+    pub fn spec(&self, system: &DerivedSystem) -> crate::scene::SceneSpec {
+        use crate::scene::{SceneSpec, SignalClass};
+        let mut spec = SceneSpec::at_rest(&self.ident());
+        for (name, sig) in &self.motion {
+            let class = match sig {
+                Signal::Zero => SignalClass::Zero,
+                Signal::Constant { value } => SignalClass::Constant(Some(*value)),
+                Signal::Ramp { rate } => SignalClass::ConstantRate(Some(*rate)),
+                _ => SignalClass::TimeVarying,
+            };
+            spec = spec.signal(name, class);
+        }
+        spec.outputs.clone_from(&self.solve.outputs);
+        for (output, value) in &self.initial.values {
+            if *value != 0.0
+                && let Ok(field) = linear_field_of(system, output)
+                && !spec.initially_nonzero.contains(&field)
+            {
+                spec.initially_nonzero.push(field);
+            }
+        }
+        spec
     }
 }
 
@@ -331,23 +589,10 @@ struct RawBeam {
 }
 
 #[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawModes {
-    axial: Spanned<u32>,
-    u2: Spanned<u32>,
-    u3: Spanned<u32>,
-}
+struct RawModes(BTreeMap<String, Spanned<u32>>);
 
 #[derive(Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct RawMotion {
-    w1: Option<Spanned<RawSignal>>,
-    w2: Option<Spanned<RawSignal>>,
-    w3: Option<Spanned<RawSignal>>,
-    v1: Option<Spanned<RawSignal>>,
-    v2: Option<Spanned<RawSignal>>,
-    v3: Option<Spanned<RawSignal>>,
-}
+struct RawMotion(BTreeMap<String, Spanned<RawSignal>>);
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -364,11 +609,7 @@ struct RawSignal {
 }
 
 #[derive(Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct RawInitial {
-    tip_u2: Option<Spanned<f64>>,
-    tip_u3: Option<Spanned<f64>>,
-}
+struct RawInitial(BTreeMap<String, Spanned<f64>>);
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -402,6 +643,8 @@ pub const METHOD_NAMES: [&str; 5] = ["rk4", "dopri5", "dop853", "sdirk4", "exact
 struct Ctx<'a> {
     text: &'a str,
     file: &'a str,
+    /// The parsed document, for the spans of keys (serde gives values').
+    doc: Option<&'a DeTable<'a>>,
 }
 
 impl Ctx<'_> {
@@ -413,6 +656,38 @@ impl Ctx<'_> {
             before[nl + 1..].chars().count()
         }) + 1;
         (line, col)
+    }
+
+    /// The span of the key `table.name` (a `[table]` entry), if found.
+    fn key_span(&self, table: &str, name: &str) -> Option<Range<usize>> {
+        let (_, t) = self.doc?.iter().find(|(k, _)| k.get_ref() == table)?;
+        let DeValue::Table(inner) = t.get_ref() else {
+            return None;
+        };
+        inner
+            .iter()
+            .find(|(k, _)| k.get_ref() == name)
+            .map(|(k, _)| k.span())
+    }
+
+    /// `unknown key `name`, expected one of ...` at the key.
+    fn unknown_key(
+        &self,
+        table: &str,
+        name: &str,
+        value: Range<usize>,
+        known: &[String],
+        what: &str,
+    ) -> SceneError {
+        let expected: Vec<String> = known.iter().map(|k| format!("`{k}`")).collect();
+        self.err(
+            &format!("{table}.{name}"),
+            self.key_span(table, name).unwrap_or(value),
+            format!(
+                "unknown key `{name}`, expected one of {}{what}",
+                expected.join(", ")
+            ),
+        )
     }
 
     fn err(&self, key: &str, span: Range<usize>, message: impl Into<String>) -> SceneError {
@@ -496,7 +771,7 @@ impl Ctx<'_> {
         // model
         let model_name = raw.model.get_ref().trim().to_string();
         let model = match model_name.as_str() {
-            "cl" | "hdv" => model_name,
+            "cl" | "hdv" => model_name.clone(),
             "" => {
                 return Err(self.err(
                     "model",
@@ -519,6 +794,19 @@ impl Ctx<'_> {
                 p.display().to_string()
             }
         };
+        // Every further name (fields, signals, outputs) is the model's.
+        let system = derived_system(&model).map_err(|e| {
+            let text = e.to_string();
+            let mut lines = text.lines();
+            let first = lines.next().unwrap_or_default();
+            let rest: Vec<&str> = lines.collect();
+            let mut message = format!("model `{model_name}` cannot be derived: {first}");
+            for line in rest {
+                message.push('\n');
+                message.push_str(line);
+            }
+            self.err("model", raw.model.span(), message)
+        })?;
 
         // beam
         let b = raw.beam.get_ref();
@@ -534,77 +822,122 @@ impl Ctx<'_> {
             ei_yy: self.positive("beam.ei_yy", &b.ei_yy, "bending stiffness in N m^2")?,
         };
 
-        // modes
-        let m = raw.modes.get_ref();
-        let modes = Modes {
-            axial: *m.axial.get_ref() as usize,
-            u2: *m.u2.get_ref() as usize,
-            u3: *m.u3.get_ref() as usize,
-        };
-        for (key, v) in [
-            ("modes.axial", &m.axial),
-            ("modes.u2", &m.u2),
-            ("modes.u3", &m.u3),
-        ] {
+        // modes: one count per field of the model, by field (or family) name
+        let m = &raw.modes.get_ref().0;
+        let mut counts: Vec<(String, usize)> = Vec::new();
+        for (key, v) in m {
+            let k = format!("modes.{key}");
+            let Some(field) = field_for_key(&system, key) else {
+                return Err(self.unknown_key("modes", key, v.span(), &mode_keys(&system), ""));
+            };
+            if let Some((other, _)) = counts
+                .iter()
+                .find(|(o, _)| field_for_key(&system, o).is_some_and(|f| f.name == field.name))
+            {
+                return Err(self.err(
+                    &k,
+                    v.span(),
+                    format!("counts the field `{}` again (`modes.{other}`)", field.name),
+                ));
+            }
             if *v.get_ref() > 60 {
                 return Err(self.err(
-                    key,
+                    &k,
                     v.span(),
                     format!("expected at most 60 modes, got {}", v.get_ref()),
                 ));
             }
+            counts.push((key.clone(), *v.get_ref() as usize));
         }
+        let mut ordered = Vec::new();
+        for f in &system.fields {
+            match counts
+                .iter()
+                .find(|(k, _)| field_for_key(&system, k).is_some_and(|g| g.name == f.name))
+            {
+                Some(c) => ordered.push(c.clone()),
+                None => {
+                    let line = self.position(raw.modes.span().start).0;
+                    return Err(SceneError {
+                        file: self.file.to_string(),
+                        position: None,
+                        key: Some(format!("modes.{}", key_for_field(&system, f))),
+                        message: format!("missing required key (table [modes] at line {line})"),
+                    });
+                }
+            }
+        }
+        let modes = Modes { counts: ordered };
         if modes.total() == 0 {
+            let zeros: Vec<String> = modes.counts.iter().map(|(k, _)| k.clone()).collect();
             return Err(self.err(
                 "modes",
                 raw.modes.span(),
-                "expected at least one mode in total, got axial = u2 = u3 = 0",
+                format!(
+                    "expected at least one mode in total, got {} = 0",
+                    zeros.join(" = ")
+                ),
             ));
         }
+        let count_of = |field: &str| modes.of_field(&system, field);
+        let count_line = |field: &str| -> (String, usize) {
+            let key = modes
+                .counts
+                .iter()
+                .find(|(k, _)| field_for_key(&system, k).is_some_and(|f| f.name == field))
+                .map_or_else(|| field.to_string(), |(k, _)| k.clone());
+            let line = m.get(&key).map_or(0, |v| self.position(v.span().start).0);
+            (key, line)
+        };
 
         let s = raw.solve.get_ref();
         let t_end = self.positive("solve.t_end", &s.t_end, "end time in s")?;
 
-        // motion
-        let mut motion: [Signal; 6] = Default::default();
+        // motion: by the model's signal names
+        let mut given: Vec<(String, Signal)> = Vec::new();
         if let Some(raw_motion) = &raw.motion {
-            let rm = raw_motion.get_ref();
-            let entries = [&rm.w1, &rm.w2, &rm.w3, &rm.v1, &rm.v2, &rm.v3];
-            for (k, entry) in entries.into_iter().enumerate() {
-                if let Some(sig) = entry {
-                    motion[k] = self.signal(SIGNAL_NAMES[k], sig, dir, t_end)?;
+            for (name, sig) in &raw_motion.get_ref().0 {
+                if !system.signals.contains(name) {
+                    return Err(self.unknown_key("motion", name, sig.span(), &system.signals, ""));
                 }
+                given.push((name.clone(), self.signal(name, sig, dir, t_end)?));
             }
         }
+        let motion: Vec<(String, Signal)> = system
+            .signals
+            .iter()
+            .filter_map(|n| given.iter().find(|(g, _)| g == n).cloned())
+            .collect();
 
-        // initial
+        // initial: by output name
         let mut initial = Initial::default();
         if let Some(ri) = &raw.initial {
-            if let Some(v) = &ri.tip_u2 {
-                initial.tip_u2 = self.finite("initial.tip_u2", v)?;
-                if initial.tip_u2 != 0.0 && modes.u2 == 0 {
-                    return Err(self.err(
-                        "initial.tip_u2",
-                        v.span(),
-                        format!(
-                            "needs at least one u2 mode, but modes.u2 = 0 (line {})",
-                            self.position(m.u2.span().start).0
-                        ),
-                    ));
+            for o in &system.outputs {
+                let Some(v) = ri.0.get(&o.name) else { continue };
+                let key = format!("initial.{}", o.name);
+                let value = self.finite(&key, v)?;
+                if value != 0.0 {
+                    let field = linear_field_of(&system, &o.name)
+                        .map_err(|e| self.err(&key, v.span(), e))?;
+                    if count_of(&field) == 0 {
+                        let (mkey, line) = count_line(&field);
+                        return Err(self.err(
+                            &key,
+                            v.span(),
+                            format!(
+                                "needs at least one {field} mode, but modes.{mkey} = 0 (line {line})"
+                            ),
+                        ));
+                    }
                 }
+                initial.values.push((o.name.clone(), value));
             }
-            if let Some(v) = &ri.tip_u3 {
-                initial.tip_u3 = self.finite("initial.tip_u3", v)?;
-                if initial.tip_u3 != 0.0 && modes.u3 == 0 {
-                    return Err(self.err(
-                        "initial.tip_u3",
-                        v.span(),
-                        format!(
-                            "needs at least one u3 mode, but modes.u3 = 0 (line {})",
-                            self.position(m.u3.span().start).0
-                        ),
-                    ));
-                }
+            if let Some((name, v)) =
+                ri.0.iter()
+                    .find(|(n, _)| !system.outputs.iter().any(|o| &&o.name == n))
+            {
+                let names: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
+                return Err(self.unknown_key("initial", name, v.span(), &names, ""));
             }
         }
 
@@ -651,35 +984,43 @@ impl Ctx<'_> {
             &s.output_every,
             "output interval in s",
         )?;
+        let output_names: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
         let outputs = match &s.outputs {
-            None => OUTPUT_NAMES.iter().map(|s| (*s).to_string()).collect(),
+            None => output_names.clone(),
             Some(list) => {
-                let mut wanted = [false; 3];
+                let mut wanted = vec![false; output_names.len()];
                 for name in list.get_ref() {
-                    let Some(k) = OUTPUT_NAMES.iter().position(|o| o == name.get_ref()) else {
+                    let Some(k) = output_names.iter().position(|o| o == name.get_ref()) else {
                         return Err(self.err(
                             "solve.outputs",
                             name.span(),
                             format!(
                                 "unknown output \"{}\", expected one of {}",
                                 name.get_ref(),
-                                quoted_list(&OUTPUT_NAMES)
+                                quoted_list(&output_names)
                             ),
                         ));
                     };
-                    let needs = match k {
-                        0 if model == "cl" => (modes.axial == 0).then_some("an axial mode"),
-                        0 => None,
-                        1 => (modes.u2 == 0).then_some("a u2 mode"),
-                        _ => (modes.u3 == 0).then_some("a u3 mode"),
-                    };
-                    if let Some(what) = needs {
+                    let fields = fields_of_output(&system, name.get_ref());
+                    if !fields.iter().any(|f| count_of(f) > 0) {
+                        let what: Vec<String> = fields
+                            .iter()
+                            .map(|f| {
+                                let key = count_line(f).0;
+                                if key == "axial" {
+                                    "an axial mode".to_string()
+                                } else {
+                                    format!("a {key} mode")
+                                }
+                            })
+                            .collect();
                         return Err(self.err(
                             "solve.outputs",
                             name.span(),
                             format!(
-                                "output \"{}\" needs at least {what}, but the [modes] give none",
-                                name.get_ref()
+                                "output \"{}\" needs at least {}, but the [modes] give none",
+                                name.get_ref(),
+                                what.join(" or ")
                             ),
                         ));
                     }
@@ -689,14 +1030,14 @@ impl Ctx<'_> {
                     return Err(self.err(
                         "solve.outputs",
                         list.span(),
-                        format!("expected at least one of {}", quoted_list(&OUTPUT_NAMES)),
+                        format!("expected at least one of {}", quoted_list(&output_names)),
                     ));
                 }
-                OUTPUT_NAMES
+                output_names
                     .iter()
                     .zip(wanted)
                     .filter(|(_, w)| *w)
-                    .map(|(n, _)| (*n).to_string())
+                    .map(|(n, _)| n.clone())
                     .collect()
             }
         };
@@ -851,12 +1192,21 @@ impl Ctx<'_> {
     }
 }
 
-fn quoted_list(names: &[&str]) -> String {
+fn quoted_list<S: AsRef<str>>(names: &[S]) -> String {
     names
         .iter()
-        .map(|n| format!("\"{n}\""))
+        .map(|n| format!("\"{}\"", n.as_ref()))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// The `[modes]` keys of a model, in field order.
+fn mode_keys(system: &DerivedSystem) -> Vec<String> {
+    system
+        .fields
+        .iter()
+        .map(|f| key_for_field(system, f))
+        .collect()
 }
 
 /// The dotted path of the deepest key whose key or value contains `offset`
@@ -935,9 +1285,16 @@ output_every = 0.1
     fn the_issue_example_parses() {
         let s = Scene::parse(GOOD, "good.toml", Path::new(".")).unwrap();
         assert_eq!(s.model, "hdv");
-        assert_eq!(s.modes.as_array(), [3, 3, 0]);
         assert_eq!(
-            s.motion[2],
+            s.modes.counts,
+            [
+                ("axial".to_string(), 3),
+                ("u2".to_string(), 3),
+                ("u3".to_string(), 0)
+            ]
+        );
+        assert_eq!(
+            s.signal("w3"),
             Signal::SpinUp {
                 final_value: 6.0,
                 ramp_time: 15.0
