@@ -29,7 +29,7 @@ pub enum BinOp {
     Sub,
     /// `*` (scalar times scalar, scalar times vector)
     Mul,
-    /// `/` (by a scalar)
+    /// `/` (by a scalar made of constants and numbers)
     Div,
     /// `^` with a non-negative integer literal exponent
     Pow,

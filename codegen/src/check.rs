@@ -857,6 +857,23 @@ impl<'a> Checker<'a> {
                             );
                             return None;
                         }
+                        if let Some(found) = self.non_constant(rhs, 0) {
+                            let divisor = describe(rhs).unwrap_or_else(|| "the divisor".into());
+                            self.error(
+                                Diagnostic::new(
+                                    format!("cannot divide by {divisor}: it is not constant"),
+                                    full_span(rhs),
+                                )
+                                .with_label(format!(
+                                    "{found}; expected a product of constants and numbers"
+                                ))
+                                .with_help(
+                                    "only constants can divide (`x / L`, `EA / (2 * L)`, \
+                                     `1 / L^2`); the spatial variable, fields and signals cannot",
+                                ),
+                            );
+                            return None;
+                        }
                         Some(l)
                     }
                     BinOp::Pow => {
@@ -886,6 +903,45 @@ impl<'a> Checker<'a> {
                 }
             }
             Expr::Call { func, args, span } => self.call(func, args, *span, ctx),
+        }
+    }
+
+    /// Why a divisor is not a product of constants and numbers: the first
+    /// non-constant part found (`\`x\` is the spatial variable`), or `None`
+    /// when it is constant. Sums of constants pass here; `derive` refuses
+    /// those that do not reduce to a single product.
+    fn non_constant(&self, e: &Expr, depth: usize) -> Option<String> {
+        let named = |what: &str| {
+            let part = describe(e).unwrap_or_else(|| "a part".into());
+            format!("{part} is {what}")
+        };
+        match e {
+            Expr::Number { .. } => None,
+            Expr::Ident(n) => match self.syms.get(&n.text).map(|s| s.kind)? {
+                Kind::Def(i) => {
+                    let value = self.defs.get(i)?.value;
+                    // Cycles are reported elsewhere; stop following them.
+                    if depth > self.defs.len() {
+                        return None;
+                    }
+                    self.non_constant(value, depth + 1)
+                        .map(|why| format!("`{}` is a let-binding and {why}", n.text))
+                }
+                k @ (Kind::Signal | Kind::SignalRate | Kind::Variable | Kind::Field(_)) => {
+                    Some(named(k.describe(&self.defs)))
+                }
+                _ => None,
+            },
+            Expr::Neg { expr, .. } => self.non_constant(expr, depth),
+            Expr::Binary {
+                op: BinOp::Pow,
+                lhs,
+                ..
+            } => self.non_constant(lhs, depth),
+            Expr::Binary { lhs, rhs, .. } => self
+                .non_constant(lhs, depth)
+                .or_else(|| self.non_constant(rhs, depth)),
+            Expr::Call { func, .. } => Some(named(&format!("a call of `{}`", func.text))),
         }
     }
 

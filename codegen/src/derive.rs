@@ -212,18 +212,24 @@ impl Lowerer<'_> {
                         Ok(Value::Vector(b.scale(&a)))
                     }
                     (BinOp::Div, num, Value::Scalar(b)) => {
-                        let Some(q) = b.as_number() else {
-                            return err(
-                                rhs.span(),
-                                "expected a number to divide by (division by symbols is not supported)",
-                            );
-                        };
-                        if q.is_zero() {
+                        if b.is_zero() {
                             return err(rhs.span(), "division by zero");
                         }
+                        // Quotients of constants live in the coefficient
+                        // domain: `x / (2 L)` is `1/2 x L^-1`.
+                        let Some(inv) = b.recip_constant() else {
+                            return err(
+                                rhs.span(),
+                                format!(
+                                    "expected a product of constants and numbers to divide by, \
+                                     found {}",
+                                    divisor_kind(&b)
+                                ),
+                            );
+                        };
                         Ok(match num {
-                            Value::Scalar(a) => Value::Scalar(a.scale(q.recip())),
-                            Value::Vector(a) => Value::Vector(a.scale(&Expr::num(q.recip()))),
+                            Value::Scalar(a) => Value::Scalar(a.mul(&inv)),
+                            Value::Vector(a) => Value::Vector(a.scale(&inv)),
                         })
                     }
                     _ => err(span, "operands have mismatched types (scalar and vector)"),
@@ -371,6 +377,24 @@ impl Lowerer<'_> {
             Some(Value::Vector(v)) => v.clone(),
             _ => Vector::zero(),
         }
+    }
+}
+
+/// What a divisor that is not a product of constants is, for messages.
+fn divisor_kind(b: &Expr) -> &'static str {
+    let atoms = || {
+        b.terms()
+            .iter()
+            .flat_map(|m| m.atoms.iter().map(|(a, _)| a))
+    };
+    if atoms().any(|a| matches!(a, Atom::Coord { .. } | Atom::Mode { .. })) {
+        "an expression of a field"
+    } else if atoms().any(|a| matches!(a, Atom::Signal { .. })) {
+        "an expression of a motion signal"
+    } else if atoms().any(|a| matches!(a, Atom::Var(_) | Atom::Int(_))) {
+        "an expression of the spatial variable"
+    } else {
+        "a sum"
     }
 }
 

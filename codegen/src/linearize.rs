@@ -40,9 +40,9 @@ fn reduce_double_integrals(e: &Expr, upper: &Expr) -> Expr {
         let p = m
             .atoms
             .iter()
-            .find_map(|(a, p)| matches!(a, Atom::Var(0)).then_some(*p))
+            .find_map(|(a, p)| matches!(a, Atom::Var(0)).then_some(p.unsigned_abs()))
             .unwrap_or(0);
-        let rest: Vec<(Atom, u32)> = m
+        let rest: Vec<(Atom, i32)> = m
             .atoms
             .iter()
             .enumerate()
@@ -81,19 +81,21 @@ fn same_scope_product(ma: &Monomial, b: &Expr, mc: &Monomial) -> Expr {
     Expr::from_monomials(ms)
 }
 
-fn merged(mut atoms: Vec<(Atom, u32)>) -> Vec<(Atom, u32)> {
+fn merged(mut atoms: Vec<(Atom, i32)>) -> Vec<(Atom, i32)> {
     atoms.sort();
-    let mut out: Vec<(Atom, u32)> = Vec::new();
+    let mut out: Vec<(Atom, i32)> = Vec::new();
     for (a, p) in atoms {
         match out.last_mut() {
             Some((b, q)) if *b == a => *q += p,
             _ => out.push((a, p)),
         }
     }
+    out.retain(|(_, p)| *p != 0);
     out
 }
 
-/// Convert an expression of constants (and `x`) to a weight polynomial.
+/// Convert an expression of constants (and `x`) to a weight polynomial
+/// (constants may have negative powers, `x` may not).
 fn weight_of(e: &Expr, names: &Names) -> Option<WeightPoly> {
     let mut terms = Vec::new();
     for m in e.terms() {
@@ -101,7 +103,7 @@ fn weight_of(e: &Expr, names: &Names) -> Option<WeightPoly> {
         let mut constants = Vec::new();
         for (a, p) in &m.atoms {
             match a {
-                Atom::Var(0) => x_power += p,
+                Atom::Var(0) => x_power += u32::try_from(*p).ok()?,
                 Atom::Const(c) => constants.push((names.constants[*c as usize].clone(), *p)),
                 _ => return None,
             }
@@ -137,7 +139,7 @@ fn q_of(r: kanegen_runtime::ir::Rational) -> Q {
 }
 
 /// x power, constants, modes, nested integrands.
-type SpatialParts = (u32, Vec<(String, u32)>, Vec<ModeFactor>, Vec<Integrand>);
+type SpatialParts = (u32, Vec<(String, i32)>, Vec<ModeFactor>, Vec<Integrand>);
 
 /// Output terms grouped by coordinates, modes and nesting.
 type OutputGroups = BTreeMap<(Vec<CoordRef>, Vec<ModeFactor>, Vec<Integrand>), Vec<WeightMonomial>>;
@@ -146,7 +148,7 @@ type OutputGroups = BTreeMap<(Vec<CoordRef>, Vec<ModeFactor>, Vec<Integrand>), V
 /// coefficient, modes, nested integrands). Index map sends summation indices
 /// to `J` (the coordinate's) or `I`.
 fn spatial_integrand(
-    atoms: &[(Atom, u32)],
+    atoms: &[(Atom, i32)],
     var: u8,
     names: &Names,
     index_of: &impl Fn(Idx) -> Option<Index>,
@@ -157,7 +159,7 @@ fn spatial_integrand(
     let mut nested = Vec::new();
     for (a, p) in atoms {
         match a {
-            Atom::Var(v) if *v == var => x_power += p,
+            Atom::Var(v) if *v == var => x_power += u32::try_from(*p).ok()?,
             Atom::Const(c) => constants.push((names.constants[*c as usize].clone(), *p)),
             Atom::Mode {
                 field,
@@ -203,7 +205,7 @@ struct Split {
     coord: Option<CoordRef>,
     motion: Vec<(SignalRef, u32)>,
     x_power: u32,
-    constants: Vec<(String, u32)>,
+    constants: Vec<(String, i32)>,
     modes: Vec<ModeFactor>,
     nested: Vec<Integrand>,
 }
@@ -220,7 +222,7 @@ fn split(m: &Monomial, names: &Names) -> Result<Split, String> {
                     signal: *k,
                     derivative: *d,
                 },
-                *p,
+                u32::try_from(*p).map_err(|_| "a term divides by a motion signal".to_string())?,
             )),
             Atom::Coord { field, idx, order } => {
                 if coord.is_some() || *p > 1 {

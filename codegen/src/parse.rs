@@ -36,6 +36,10 @@
 //!              | "(" expr ")"
 //! ```
 //!
+//! The divisor of `/` must be constant: a product, quotient or power of
+//! constants and numbers (`x / L`, `EA / (2 * L)`); the checker refuses the
+//! spatial variable, fields and signals there.
+//!
 //! Numbers are integer or decimal literals (`2`, `0.5`, `1e-3`), kept exact
 //! as rationals. Errors are recovered at item boundaries (a `;` or a braced
 //! item), so several syntax errors are reported at once.

@@ -242,23 +242,52 @@ fn render_weight(w: &WeightPoly) -> String {
             s.push_str(if neg { " - " } else { " + " });
         }
         let c = kanegen_runtime::ir::Rational::new(m.coeff.num.abs(), m.coeff.den);
-        let mut parts: Vec<String> = Vec::new();
-        if c != kanegen_runtime::ir::Rational::ONE || (m.x_power == 0 && m.constants.is_empty()) {
-            parts.push(c.to_string());
-        }
-        for (n, p) in &m.constants {
-            parts.push(if *p == 1 {
-                n.clone()
+        let power = |n: &str, p: u32| {
+            if p == 1 {
+                n.to_string()
             } else {
                 format!("{n}^{p}")
-            });
+            }
+        };
+        // Constants with negative powers divide: `x/L`, `EA/(2 L)`.
+        let den: Vec<String> = m
+            .constants
+            .iter()
+            .filter(|(_, p)| *p < 0)
+            .map(|(n, p)| power(n, p.unsigned_abs()))
+            .collect();
+        let mut parts: Vec<String> = Vec::new();
+        let mut bottom: Vec<String> = Vec::new();
+        if den.is_empty() {
+            if c != kanegen_runtime::ir::Rational::ONE || (m.x_power == 0 && m.constants.is_empty())
+            {
+                parts.push(c.to_string());
+            }
+        } else {
+            if c.num != 1 {
+                parts.push(c.num.to_string());
+            }
+            if c.den != 1 {
+                bottom.push(c.den.to_string());
+            }
+        }
+        bottom.extend(den);
+        for (n, p) in m.constants.iter().filter(|(_, p)| *p > 0) {
+            parts.push(power(n, p.unsigned_abs()));
         }
         match m.x_power {
             0 => {}
-            1 => parts.push("x".into()),
-            p => parts.push(format!("x^{p}")),
+            p => parts.push(power("x", p)),
+        }
+        if parts.is_empty() {
+            parts.push("1".into());
         }
         s.push_str(&parts.join(" "));
+        match bottom.len() {
+            0 => {}
+            1 => s.push_str(&format!("/{}", bottom[0])),
+            _ => s.push_str(&format!("/({})", bottom.join(" "))),
+        }
     }
     s
 }
@@ -686,7 +715,20 @@ pub(crate) mod tests {
     use kanegen_runtime::ir::TermKind;
     use kanegen_runtime::ir::*;
 
-    fn w(coeff: i64, x: u32, consts: &[(&str, u32)]) -> WeightPoly {
+    #[test]
+    fn weights_with_negative_powers_render_as_fractions() {
+        assert_eq!(render_weight(&w(1, 1, &[("L", -1)])), "x/L");
+        assert_eq!(
+            render_weight(&w(-3, 0, &[("EA", 1), ("L", -2)])),
+            "-3 EA/L^2"
+        );
+        let mut half = w(1, 0, &[("L", -1), ("rho", 1)]);
+        half.terms[0].coeff = Rational::new(1, 2);
+        assert_eq!(render_weight(&half), "rho/(2 L)");
+        assert_eq!(render_weight(&w(2, 0, &[("L", 2)])), "2 L^2");
+    }
+
+    fn w(coeff: i64, x: u32, consts: &[(&str, i32)]) -> WeightPoly {
         WeightPoly {
             terms: vec![WeightMonomial {
                 coeff: Rational::new(coeff, 1),

@@ -44,6 +44,18 @@ fn planar_audit() {
     insta::assert_snapshot!(render(&fixture("planar"), Format::Text));
 }
 
+/// New physics (issue 12): a tapered beam written with `x / (2*L)`; the
+/// quotients of constants are coefficients (`x/L` prints as a fraction).
+#[test]
+fn tapered_audit() {
+    insta::assert_snapshot!(render(&fixture("tapered"), Format::Text));
+}
+
+#[test]
+fn tapered_audit_markdown() {
+    insta::assert_snapshot!(render(&fixture("tapered"), Format::Markdown));
+}
+
 #[test]
 fn hand_stated_partial_velocity_agrees() {
     let d = fixture("hdv_check_pv");

@@ -73,6 +73,7 @@ fn fixtures_check() {
         "tip_mass.kane",
         "planar.kane",
         "hdv_check_pv.kane",
+        "tapered.kane",
     ] {
         let (_, r) = check_file(&fixture(name), &families).unwrap_or_else(|d| panic!("{d}"));
         if name == "hdv_check_pv.kane" {
@@ -215,6 +216,40 @@ fn bad_vector_ops() {
     insta::assert_snapshot!(check_err(
         &CL.replace("dt_A(u)", "dt_A(u2) + u / a1 + dot(u, 2) * a1 + (u^2) * a1")
     ));
+}
+
+/// Division by a constant is a coefficient (issue 12); by the spatial
+/// variable, a field, a signal or a let-binding of one, a located error.
+#[test]
+fn bad_division_by_non_constant() {
+    insta::assert_snapshot!(check_err(
+        &CL.replace("density rho;", "density rho / x;")
+            .replace("1/2 * EA * d(u1, x)^2", "EA * d(u1, x)^2 / (2 * u2)")
+            .replace("1/2 * EIzz", "EIzz / (2 * L * w3^2)")
+            .replace("position r = x * a1;", "position r = x * a1 / d(u3, x);")
+    ));
+}
+
+#[test]
+fn bad_division_by_let_of_field_names_the_field() {
+    let msg = check_err(&HDV.replace("1/2 * EA", "EA / (2 * u1)"));
+    assert!(
+        msg.contains("cannot divide by `2 * u1`: it is not constant")
+            && msg.contains("`u1` is a let-binding and `s` is a field"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn division_by_constants_checks() {
+    let src = CL
+        .replace("density rho;", "density rho * (1 - x / (2 * L));")
+        .replace(
+            "1/2 * EA * d(u1, x)^2",
+            "EA / L^2 * L * d(u1, x)^2 / (2 / L)",
+        )
+        .replace("position r = x * a1;", "position r = x * a1 / 1;");
+    check_str(&src, "ok.kane", &families).unwrap_or_else(|d| panic!("{d}"));
 }
 
 #[test]

@@ -162,3 +162,34 @@ fn error_messages() {
     );
     insta::assert_snapshot!(text);
 }
+
+/// A description with division by constants (issue 12) generates, with the
+/// beam's constants baked and at run time; the run-time form carries the
+/// negative power of `L` into the emitted term table.
+#[test]
+fn tapered_with_division_generates() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/tapered.kane");
+    let scene = || SceneSpec::at_rest("spin_up").signal("w3", SignalClass::TimeVarying);
+    let baked = code(
+        Config::new()
+            .model(path)
+            .modes(&[("s", 2), ("u2", 4)])
+            .scene(scene())
+            .constants(&BEAM[..4])
+            .header_version(false),
+    );
+    assert!(baked.contains("pub struct"), "{baked}");
+    let runtime = code(
+        Config::new()
+            .model(path)
+            .modes(&[("s", 2), ("u2", 4)])
+            .scene(scene())
+            .runtime_constants()
+            .header_version(false),
+    );
+    let compact: String = runtime.split_whitespace().collect();
+    assert!(
+        compact.contains(r#"::std::string::String::from("L"),-1i32)"#),
+        "{runtime}"
+    );
+}

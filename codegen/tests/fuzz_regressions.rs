@@ -268,8 +268,8 @@ fn bad_derivation_backstop() {
     // Accepted by `check`, refused by `derive` with a located message.
     let cases: [(String, &[&str]); 6] = [
         (
-            cl_with_energy("EA * d(u1, x)^2 / L"),
-            &["division by symbols is not supported"],
+            cl_with_energy("EA * d(u1, x)^2 / (L + EA)"),
+            &["expected a product of constants and numbers to divide by, found a sum"],
         ),
         (
             cl().replace("density rho;", "density rho / 0;"),

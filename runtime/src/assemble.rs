@@ -70,6 +70,14 @@ pub enum AssembleError {
         /// What is wrong.
         reason: String,
     },
+    /// A weight divides by a constant whose value is zero (or not finite).
+    #[error("a kernel divides by constant `{name}`, whose value {value} is zero or not finite")]
+    DivisionByConstant {
+        /// The constant's name.
+        name: String,
+        /// Its value.
+        value: f64,
+    },
     /// An output term multiplies more than two coordinate vectors.
     #[error("an output term may multiply at most two coordinates, this one has {count}")]
     TooManyCoordinates {
@@ -138,9 +146,16 @@ fn check_constants(
     constants: &BTreeMap<String, f64>,
 ) -> Result<(), AssembleError> {
     for m in &poly.terms {
-        for (c, _) in &m.constants {
-            if !constants.contains_key(c) {
-                return Err(AssembleError::UnknownConstant { name: c.clone() });
+        for (c, p) in &m.constants {
+            match constants.get(c) {
+                None => return Err(AssembleError::UnknownConstant { name: c.clone() }),
+                Some(&value) if *p < 0 && !(value.is_finite() && value != 0.0) => {
+                    return Err(AssembleError::DivisionByConstant {
+                        name: c.clone(),
+                        value,
+                    });
+                }
+                Some(_) => {}
             }
         }
     }

@@ -25,8 +25,9 @@
 //! right.
 //!
 //! A [`Kernel`] is a spatial integral (or a point evaluation) whose integrand
-//! is a weight polynomial in `x` and the model's constants times a product of
-//! mode functions (indexed `i` or `j`) and nested integrals `int_0^x`.
+//! is a weight polynomial in `x` and the model's constants (constants may
+//! have negative powers: `x / L` is `x L^-1`) times a product of mode
+//! functions (indexed `i` or `j`) and nested integrals `int_0^x`.
 //!
 //! The JSON form of [`DerivedSystem`] (serde, field names as below) is the
 //! documented machine-readable schema of `kanegen audit --format json`.
@@ -249,17 +250,24 @@ impl MotionPoly {
 }
 
 /// `coeff * x^x_power * prod constant^power`.
+///
+/// Constants may carry negative powers (a description's `x / L` is
+/// `x L^-1`): the weight domain is Laurent in the constants, polynomial in
+/// `x`. In the JSON form a power is a signed integer; files written when
+/// powers were unsigned read back unchanged.
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct WeightMonomial {
     /// Rational coefficient.
     pub coeff: Rational,
-    /// Power of the spatial variable.
+    /// Power of the spatial variable (never negative).
     pub x_power: u32,
-    /// Constants (by name) with their powers, sorted, no duplicates.
-    pub constants: Vec<(String, u32)>,
+    /// Constants (by name) with their powers, sorted, no duplicates, no zero
+    /// power; a negative power divides by the constant.
+    pub constants: Vec<(String, i32)>,
 }
 
-/// A polynomial in the spatial variable and the model's constants.
+/// A polynomial in the spatial variable and the model's constants (whose
+/// powers may be negative, see [`WeightMonomial`]).
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, Default)]
 pub struct WeightPoly {
     /// Monomials, sorted, no two alike, none zero.
@@ -267,14 +275,15 @@ pub struct WeightPoly {
 }
 
 impl WeightPoly {
-    /// Evaluate at `x`, looking constants up with `constant`.
+    /// Evaluate at `x`, looking constants up with `constant`. A negative
+    /// power divides (`L^-1` is `1 / L`, infinite for `L = 0`).
     pub fn eval(&self, x: f64, constant: &impl Fn(&str) -> f64) -> f64 {
         self.terms
             .iter()
             .map(|m| {
-                let mut v = m.coeff.to_f64() * x.powi(m.x_power as i32);
+                let mut v = m.coeff.to_f64() * x.powi(i32::try_from(m.x_power).unwrap_or(i32::MAX));
                 for (c, p) in &m.constants {
-                    v *= constant(c).powi(*p as i32);
+                    v *= constant(c).powi(*p);
                 }
                 v
             })

@@ -10,7 +10,7 @@ use kanegen_runtime::system::{FirstOrderSystem, Outputs};
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use std::collections::BTreeMap;
 
-fn mono(coeff: Rational, x_power: u32, constants: &[(&str, u32)]) -> WeightMonomial {
+fn mono(coeff: Rational, x_power: u32, constants: &[(&str, i32)]) -> WeightMonomial {
     WeightMonomial {
         coeff,
         x_power,

@@ -212,17 +212,70 @@ fn atom(names: &Names, a: &Atom, style: Style) -> String {
     }
 }
 
+/// A monomial's factors, split into those with positive powers (numerator)
+/// and those with negative powers (denominator, powers negated).
+fn monomial_parts(names: &Names, m: &Monomial, style: Style) -> (Vec<String>, Vec<String>) {
+    let mut num = Vec::new();
+    let mut den = Vec::new();
+    for (a, p) in &m.atoms {
+        let base = atom(names, a, style);
+        if *p < 0 {
+            den.push(pow(base, p.unsigned_abs(), style));
+        } else {
+            num.push(pow(base, p.unsigned_abs(), style));
+        }
+    }
+    (num, den)
+}
+
 fn monomial_body(names: &Names, m: &Monomial, style: Style) -> String {
-    let sep = " ";
-    let parts: Vec<String> = m
-        .atoms
-        .iter()
-        .map(|(a, p)| pow(atom(names, a, style), *p, style))
-        .collect();
-    if parts.is_empty() {
-        "1".into()
+    let (num, den) = monomial_parts(names, m, style);
+    if den.is_empty() {
+        if num.is_empty() {
+            "1".into()
+        } else {
+            num.join(" ")
+        }
     } else {
-        parts.join(sep)
+        signed_term(Q::ONE, true, &num, &den, style)
+    }
+}
+
+/// One signed term of a sum: coefficient `q` times the product of `num`
+/// divided by the product of `den` (`first`: no leading ` + `). Without a
+/// denominator this is the coefficient prefix followed by the factors; with
+/// one it is a fraction, `\frac{x}{2 L}` in LaTeX and `x/(2 L)` in text.
+fn signed_term(q: Q, first: bool, num: &[String], den: &[String], style: Style) -> String {
+    if den.is_empty() {
+        return format!(
+            "{}{}",
+            coeff_prefix(q, first, !num.is_empty(), style),
+            num.join(" ")
+        );
+    }
+    let sign = coeff_prefix(
+        if q.is_negative() { -Q::ONE } else { Q::ONE },
+        first,
+        true,
+        style,
+    );
+    let a = q.abs();
+    let mut top = Vec::new();
+    if a.num() != 1 || num.is_empty() {
+        top.push(a.num().to_string());
+    }
+    top.extend(num.iter().cloned());
+    let mut bottom = Vec::new();
+    if a.den() != 1 {
+        bottom.push(a.den().to_string());
+    }
+    bottom.extend(den.iter().cloned());
+    let (top, bottom_parts) = (top.join(" "), bottom.len());
+    let bottom = bottom.join(" ");
+    match style {
+        Style::Latex => format!("{sign}\\frac{{{top}}}{{{bottom}}}"),
+        Style::Text if bottom_parts > 1 => format!("{sign}{top}/({bottom})"),
+        Style::Text => format!("{sign}{top}/{bottom}"),
     }
 }
 
@@ -264,13 +317,8 @@ pub fn expr(names: &Names, e: &Expr, style: Style) -> String {
     }
     let mut s = String::new();
     for (k, m) in e.terms().iter().enumerate() {
-        let body = if m.atoms.is_empty() {
-            String::new()
-        } else {
-            monomial_body(names, m, style)
-        };
-        s.push_str(&coeff_prefix(m.coeff, k == 0, !m.atoms.is_empty(), style));
-        s.push_str(&body);
+        let (num, den) = monomial_parts(names, m, style);
+        s.push_str(&signed_term(m.coeff, k == 0, &num, &den, style));
     }
     s
 }
@@ -305,31 +353,25 @@ pub fn motion(names: &Names, m: &MotionPoly, style: Style) -> String {
 pub fn weight(names: &Names, w: &WeightPoly, var: &str, style: Style) -> String {
     let mut s = String::new();
     for (k, t) in w.terms.iter().enumerate() {
-        let mut parts: Vec<String> = t
-            .constants
-            .iter()
-            .map(|(c, p)| {
-                pow(
-                    if style == Style::Latex {
-                        latex_name(c)
-                    } else {
-                        c.clone()
-                    },
-                    *p,
-                    style,
-                )
-            })
-            .collect();
-        if t.x_power > 0 {
-            parts.push(pow(var.to_string(), t.x_power, style));
+        let mut num = Vec::new();
+        let mut den = Vec::new();
+        for (c, p) in &t.constants {
+            let name = if style == Style::Latex {
+                latex_name(c)
+            } else {
+                c.clone()
+            };
+            let factor = pow(name, p.unsigned_abs(), style);
+            if *p < 0 {
+                den.push(factor);
+            } else {
+                num.push(factor);
+            }
         }
-        s.push_str(&coeff_prefix(
-            rational(t.coeff),
-            k == 0,
-            !parts.is_empty(),
-            style,
-        ));
-        s.push_str(&parts.join(" "));
+        if t.x_power > 0 {
+            num.push(pow(var.to_string(), t.x_power, style));
+        }
+        s.push_str(&signed_term(rational(t.coeff), k == 0, &num, &den, style));
     }
     let _ = names;
     if s.is_empty() { "0".into() } else { s }

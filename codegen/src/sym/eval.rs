@@ -277,7 +277,7 @@ impl<'e, E: Env + ?Sized> Evaluator<'e, E> {
     /// The product of `atoms` under one assignment of the summation indices.
     fn product(
         &self,
-        atoms: &[(Atom, u32)],
+        atoms: &[(Atom, i32)],
         vars: &mut Vec<f64>,
         bound: &[(u32, u16)],
         assign: &[usize],
@@ -285,7 +285,7 @@ impl<'e, E: Env + ?Sized> Evaluator<'e, E> {
         let mut p = 1.0;
         for (a, pow) in atoms {
             let v = self.atom(a, vars, bound, assign)?;
-            p *= v.powi(i32::try_from(*pow).unwrap_or(i32::MAX));
+            p *= v.powi(*pow);
         }
         Ok(p)
     }

@@ -73,8 +73,10 @@ pub struct Integral {
 pub struct Monomial {
     /// Coefficient.
     pub coeff: Q,
-    /// Factors and their (positive) powers.
-    pub atoms: Vec<(Atom, u32)>,
+    /// Factors and their powers, never zero. Only constants ([`Atom::Const`])
+    /// may have negative powers (division by a constant, see
+    /// [`Expr::recip_constant`]); every other atom's power is positive.
+    pub atoms: Vec<(Atom, i32)>,
 }
 
 /// A sum of monomials, canonical: sorted, like terms combined, no zeros.
@@ -106,8 +108,8 @@ impl Atom {
         }
     }
 
-    fn coord_order(&self) -> u32 {
-        matches!(self, Atom::Coord { .. }) as u32
+    fn is_coord(&self) -> bool {
+        matches!(self, Atom::Coord { .. })
     }
 
     fn map_idx(&self, f: &mut impl FnMut(Idx) -> Idx) -> Atom {
@@ -200,11 +202,15 @@ impl Monomial {
     /// Total order in the generalized coordinates.
     #[must_use]
     pub fn order(&self) -> u32 {
-        self.atoms.iter().map(|(a, p)| a.coord_order() * p).sum()
+        self.atoms
+            .iter()
+            .filter(|(a, _)| a.is_coord())
+            .map(|(_, p)| p.unsigned_abs())
+            .sum()
     }
 
     fn map_idx(&self, f: &mut impl FnMut(Idx) -> Idx) -> Monomial {
-        let mut atoms: Vec<(Atom, u32)> =
+        let mut atoms: Vec<(Atom, i32)> =
             self.atoms.iter().map(|(a, p)| (a.map_idx(f), *p)).collect();
         merge_atoms(&mut atoms);
         Monomial {
@@ -215,7 +221,7 @@ impl Monomial {
 
     /// Rename spatial variables `v >= from` by `delta`.
     pub fn shift_vars(&self, from: u8, delta: i8) -> Monomial {
-        let mut atoms: Vec<(Atom, u32)> = self
+        let mut atoms: Vec<(Atom, i32)> = self
             .atoms
             .iter()
             .map(|(a, p)| (a.shift_vars(from, delta), *p))
@@ -316,16 +322,18 @@ fn raw(a: Atom) -> Monomial {
     }
 }
 
-/// Sort atoms and combine equal ones.
-fn merge_atoms(atoms: &mut Vec<(Atom, u32)>) {
+/// Sort atoms and combine equal ones; factors whose powers cancel
+/// (`L^3 L^-3`) are dropped.
+fn merge_atoms(atoms: &mut Vec<(Atom, i32)>) {
     atoms.sort();
-    let mut out: Vec<(Atom, u32)> = Vec::with_capacity(atoms.len());
+    let mut out: Vec<(Atom, i32)> = Vec::with_capacity(atoms.len());
     for (a, p) in atoms.drain(..) {
         match out.last_mut() {
             Some((b, q)) if *b == a => *q += p,
             _ => out.push((a, p)),
         }
     }
+    out.retain(|(_, p)| *p != 0);
     *atoms = out;
 }
 
@@ -360,7 +368,7 @@ impl Expr {
     /// Build from monomials (canonicalized, combined, zeros dropped).
     #[must_use]
     pub fn from_monomials(ms: Vec<Monomial>) -> Expr {
-        let mut map: BTreeMap<Vec<(Atom, u32)>, Q> = BTreeMap::new();
+        let mut map: BTreeMap<Vec<(Atom, i32)>, Q> = BTreeMap::new();
         for m in ms {
             if m.coeff.is_zero() || m.order() > MAX_ORDER {
                 continue;
@@ -447,6 +455,26 @@ impl Expr {
             }
         }
         Expr::from_monomials(v)
+    }
+
+    /// `1 / self` when `self` is a single monomial of constants with a
+    /// nonzero coefficient (`2 L`, `EA L^2`, `1/2`): the coefficient's
+    /// reciprocal times the constants' negated powers. `None` for anything
+    /// else (a sum, a factor of `x`, a field or a signal, zero).
+    #[must_use]
+    pub fn recip_constant(&self) -> Option<Expr> {
+        let [m] = self.terms.as_slice() else {
+            return None;
+        };
+        if m.coeff.is_zero() || !m.atoms.iter().all(|(a, _)| matches!(a, Atom::Const(_))) {
+            return None;
+        }
+        Some(Expr {
+            terms: vec![Monomial {
+                coeff: m.coeff.recip(),
+                atoms: m.atoms.iter().map(|(a, p)| (a.clone(), -p)).collect(),
+            }],
+        })
     }
 
     /// Integer power.
@@ -628,15 +656,24 @@ impl Expr {
 
     /// Substitute atoms: `f` returns a replacement expression for an atom
     /// (applied to top-level atoms only), or `None` to keep it. Replacements
-    /// must not carry summation indices (they are signals and constants).
+    /// must not carry summation indices (they are signals and constants). An
+    /// atom with a negative power is replaced only when the replacement is
+    /// invertible ([`Expr::recip_constant`]).
     #[must_use]
     pub fn substitute(&self, mut f: impl FnMut(&Atom) -> Option<Expr>) -> Expr {
         let mut out = Vec::new();
         for m in &self.terms {
             let mut acc = vec![Monomial::constant(m.coeff)];
             for (a, p) in &m.atoms {
-                let factor: Vec<Monomial> = match f(a) {
-                    Some(e) => e.pow(*p).terms,
+                let replacement = f(a).and_then(|e| {
+                    if *p < 0 {
+                        e.recip_constant().map(|r| r.pow(p.unsigned_abs()))
+                    } else {
+                        Some(e.pow(p.unsigned_abs()))
+                    }
+                });
+                let factor: Vec<Monomial> = match replacement {
+                    Some(e) => e.terms,
                     None => vec![Monomial {
                         coeff: Q::ONE,
                         atoms: vec![(a.clone(), *p)],

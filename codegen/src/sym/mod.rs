@@ -2,7 +2,8 @@
 //!
 //! Not a general CAS: an expression is a sum of monomials over exact
 //! rational coefficients, and a monomial is a product of *atoms* raised to
-//! positive powers. The atoms are exactly what the derivation of a beam on a
+//! nonzero integer powers (negative only for constants: `x / L` is
+//! `x L^-1`). The atoms are exactly what the derivation of a beam on a
 //! moving base needs: the model's constants, the prescribed motion signals
 //! (and their time derivatives), spatial variables, mode functions with
 //! symbolic indices, generalized coordinates (and their time derivatives),
