@@ -15,7 +15,7 @@
 //! ```no_run
 //! use kanegen_engine::{Scene, simulate, CsvSink};
 //!
-//! let scene = Scene::load("examples/scenes/1b-spin-up-ts15.toml".as_ref())?;
+//! let scene = Scene::load("examples/scenes/spin-up-ts15.toml".as_ref())?;
 //! let system = scene.system()?;
 //! let outputs: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
 //! let mut csv = CsvSink::new(std::io::stdout(), &outputs, &scene.solve.outputs)?;

@@ -1107,7 +1107,11 @@ mod tests {
         let hdv = kanegen::scene_file::derived_system("hdv").unwrap();
         let known = numeric_keys(&hdv);
         let e = check_key("motion.w3.finl", &known).unwrap_err();
-        assert!(e.reason.contains("did you mean `motion.w3.final`"), "{}", e.reason);
+        assert!(
+            e.reason.contains("did you mean `motion.w3.final`"),
+            "{}",
+            e.reason
+        );
         assert!(check_key("modes.axial", &known).is_ok());
         assert!(check_key("initial.tip_u3", &known).is_ok());
         assert!(check_key("constants.R", &known).is_ok());
