@@ -27,7 +27,7 @@ use kanegen_runtime::generic::{GenericSystem, Parameters};
 use kanegen_runtime::integrate::{Method, SolveError, SolverOptions, StepStatus, Stepper, solve};
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::modes::cantilever_root;
-use kanegen_runtime::motion::MotionState;
+use kanegen_runtime::frequencies::SteadyMotion;
 use kanegen_runtime::system::FirstOrderSystem;
 use nalgebra::{DMatrix, DVector};
 
@@ -68,10 +68,10 @@ fn params(system: &DerivedSystem, counts: [usize; 3]) -> Parameters {
 fn frozen(
     system: &DerivedSystem,
     counts: [usize; 3],
-    motion: MotionState,
+    motion: &SteadyMotion,
 ) -> (GenericSystem<Frozen>, SteadyModel) {
     let p = params(system, counts);
-    let sys = GenericSystem::new(system, &p, Frozen(motion)).expect("assembly");
+    let sys = GenericSystem::new(system, &p, motion.bind(&system.signals).expect("signals")).expect("assembly");
     let model = SteadyModel::from_system(&sys, p.constants.clone()).expect("model");
     (sys, model)
 }
@@ -114,7 +114,7 @@ fn convergence() {
         let mut opts = EigenOptions::default();
         opts.shapes = false;
         let f = |g: f64| {
-            m.analyze(&steady_spin(2, g * scale()), &opts)
+            m.analyze(&steady_spin("w3", g * scale()), &opts)
                 .expect("analysis")
                 .dimensionless(scale())
         };
@@ -132,7 +132,7 @@ fn convergence() {
     let cl = derived("cl");
     let m = SteadyModel::new(&cl, &params(&cl, [0, 10, 10])).expect("model");
     let a = m
-        .analyze(&steady_spin(2, 12.0 * scale()), &EigenOptions::default())
+        .analyze(&steady_spin("w3", 12.0 * scale()), &EigenOptions::default())
         .expect("analysis");
     println!(
         "\nCL (10+10 bending modes) at gamma = 12: flapwise first {:.7} (does not rise), stability {}",
@@ -152,10 +152,10 @@ fn high_modes() {
         let t0 = Instant::now();
         let m = SteadyModel::new(&hdv, &params(&hdv, [0, 0, n])).expect("model");
         let wall = t0.elapsed().as_secs_f64();
-        let lin = m.linearize(&MotionState::default());
+        let lin = m.linearize(&&SteadyMotion::default()).unwrap();
         let defect = (&lin.mass / 12.0 - DMatrix::identity(n, n)).amax();
         let a = m
-            .analyze(&MotionState::default(), &EigenOptions::default())
+            .analyze(&SteadyMotion::default(), &EigenOptions::default())
             .expect("analysis");
         let worst = a
             .modes
@@ -222,10 +222,10 @@ fn jacobi_run(
 
 fn jacobi(periods: f64) {
     println!("\n## 3. Jacobi integral over {periods:.0} periods of the first mode\n");
-    let motion = steady_spin(2, 3.0);
+    let motion = steady_spin("w3", 3.0);
     let hdv = derived("hdv");
-    let (sys, model) = frozen(&hdv, [0, 3, 3], motion);
-    let lin = model.linearize(&motion);
+    let (sys, model) = frozen(&hdv, [0, 3, 3], &motion);
+    let lin = model.linearize(&motion).unwrap();
     let (dm, dk, dg) = lin.structure_defects();
     let a = model
         .analyze(&motion, &EigenOptions::default())
@@ -304,12 +304,12 @@ fn stiffness() {
         "| axial modes | fastest axial (rad/s) | rk4 steps | dopri5 | dop853 | sdirk4 | exact (h = 0.1 s) |"
     );
     println!("|---:|---:|---:|---:|---:|---:|---:|");
-    let motion = steady_spin(2, 2.0);
+    let motion = steady_spin("w3", 2.0);
     let hdv = derived("hdv");
     let t_end = 10.0;
     for axial in 0..=5 {
-        let (sys, model) = frozen(&hdv, [axial, 2, 0], motion);
-        let lin = model.linearize(&motion);
+        let (sys, model) = frozen(&hdv, [axial, 2, 0], &motion);
+        let lin = model.linearize(&motion).unwrap();
         let y0 = initial(&sys, &lin, &[("u2", 0.1)]);
         let fastest = model
             .analyze(&motion, &EigenOptions::default())
@@ -354,7 +354,7 @@ type Case<'a> = (
     &'a DerivedSystem,
     [usize; 3],
     f64,
-    Box<dyn Fn(f64) -> MotionState>,
+    Box<dyn Fn(f64) -> SteadyMotion>,
 );
 
 fn near_critical() {
@@ -366,14 +366,14 @@ fn near_critical() {
     );
     let cl = derived("cl");
     let hdv = derived("hdv");
-    let (_, clm) = frozen(&cl, [0, 3, 0], MotionState::default());
+    let (_, clm) = frozen(&cl, [0, 3, 0], &SteadyMotion::default());
     let w_crit = clm
-        .critical_spin_speed(2, 12.0 * scale())
+        .critical_spin_speed("w3", 12.0 * scale())
         .expect("analysis")
         .expect("CL has a critical speed");
-    let (_, hdvm) = frozen(&hdv, [0, 4, 0], MotionState::default());
+    let (_, hdvm) = frozen(&hdv, [0, 4, 0], &SteadyMotion::default());
     let a_crit = hdvm
-        .buckling_acceleration(0, 1000.0)
+        .buckling_acceleration("v1", 1000.0)
         .expect("analysis")
         .expect("HDV buckles");
     println!(
@@ -390,45 +390,45 @@ fn near_critical() {
             &cl,
             [0, 3, 0],
             w_crit,
-            Box::new(|w| steady_spin(2, w)),
+            Box::new(|w| steady_spin("w3", w)),
         ),
         (
             "CL spin w3, 2+3+3 modes",
             &cl,
             [2, 3, 3],
             w_crit,
-            Box::new(|w| steady_spin(2, w)),
+            Box::new(|w| steady_spin("w3", w)),
         ),
         (
             "HDV spin w3 (no critical)",
             &hdv,
             [2, 3, 3],
             w_crit,
-            Box::new(|w| steady_spin(2, w)),
+            Box::new(|w| steady_spin("w3", w)),
         ),
         (
             "HDV axial accel dv1",
             &hdv,
             [0, 4, 0],
             a_crit,
-            Box::new(|a| steady_acceleration(0, a)),
+            Box::new(|a| steady_acceleration("v1", a)),
         ),
         (
             "CL axial accel dv1",
             &cl,
             [0, 4, 0],
             a_crit,
-            Box::new(|a| steady_acceleration(0, a)),
+            Box::new(|a| steady_acceleration("v1", a)),
         ),
     ];
     for (label, system, counts, crit, family) in &cases {
         for ratio in [0.98, 0.995, 1.005, 1.02] {
             let motion = family(ratio * crit);
-            let (sys, model) = frozen(system, *counts, motion);
+            let (sys, model) = frozen(system, *counts, &motion);
             let a = model
                 .analyze(&motion, &EigenOptions::default())
                 .expect("analysis");
-            let lin = model.linearize(&motion);
+            let lin = model.linearize(&motion).unwrap();
             let y0 = initial(&sys, &lin, &[("u2", 0.1)]);
             let sigma = a.growth_rate.max(0.0);
             let bounded = a.stability.is_bounded();
@@ -498,7 +498,7 @@ fn determinism() {
         "| method | two solves bit-identical | two assemblies bit-identical | checksum (FNV-1a of the state bits) |"
     );
     println!("|---|---|---|---|");
-    let motion = steady_spin(2, 3.0);
+    let motion = steady_spin("w3", 3.0);
     let hdv = derived("hdv");
     let times: Vec<f64> = (0..=20).map(|k| 0.1 * k as f64).collect();
     for method in [
@@ -509,8 +509,8 @@ fn determinism() {
         Method::Exact,
     ] {
         let bits = || {
-            let (sys, model) = frozen(&hdv, [1, 2, 2], motion);
-            let lin = model.linearize(&motion);
+            let (sys, model) = frozen(&hdv, [1, 2, 2], &motion);
+            let lin = model.linearize(&motion).unwrap();
             let y0 = initial(&sys, &lin, &[("u2", 0.1), ("u3", 0.05)]);
             let o = SolverOptions::with_method(method);
             let flat = || -> Result<Vec<u64>, String> {

@@ -4,7 +4,7 @@
 //!
 //! # What is solved
 //!
-//! Freeze the motion signals and their rates at one [`MotionState`] (a spin
+//! Freeze the motion signals and their rates at one [`SteadyMotion`] (a spin
 //! at a constant rate, a constant base acceleration, or both). The equations
 //! of a [`DerivedSystem`] then have constant coefficients,
 //!
@@ -56,12 +56,7 @@ use nalgebra::{Cholesky, Complex, DMatrix, DVector, Dyn, SymmetricEigen};
 
 use crate::generic::{CoordinateBlock, GenericError, GenericSystem, Parameters, TermMatrix};
 use crate::ir::DerivedSystem;
-use crate::motion::{MotionSource, MotionState};
-
-/// Position of `w1` in [`MotionState::values`] (then `w2`, `w3`).
-pub const W1: usize = 0;
-/// Position of `v1` in [`MotionState::values`] (then `v2`, `v3`).
-pub const V1: usize = 3;
+use crate::motion::{MotionSource, UnknownSignal, signal_index};
 
 /// Why an eigen-analysis could not be done.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -90,45 +85,110 @@ pub enum FrequencyError {
     /// A bad argument.
     #[error("invalid input: {0}")]
     InvalidInput(String),
+    /// A steady motion names a signal the system does not have.
+    #[error(transparent)]
+    UnknownSignal(#[from] UnknownSignal),
 }
 
-/// A motion source that returns the same state at every time: the frozen
-/// steady motion, for building a [`GenericSystem`] whose coefficients are
-/// those of [`SteadyModel::linearize`].
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Frozen(pub MotionState);
+/// A steady motion: frozen values and rates of named signals, every signal
+/// not named zero. A spin about the frame axis of the angular-velocity
+/// component `w3` is the *value* of signal `w3`
+/// ([`SteadyMotion::spin`]); a constant base acceleration along `a1` is the
+/// *rate* of the base-velocity signal `v1` ([`SteadyMotion::acceleration`]).
+/// Names are checked against the system when it is analyzed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SteadyMotion {
+    values: BTreeMap<String, [f64; 2]>,
+}
 
-impl MotionSource for Frozen {
-    fn at(&self, _t: f64) -> MotionState {
-        self.0
+impl SteadyMotion {
+    /// Every signal and rate zero.
+    #[must_use]
+    pub fn at_rest() -> Self {
+        Self::default()
+    }
+
+    /// A steady spin: signal `signal` (an angular-velocity component) held
+    /// at `rate` rad/s, everything else zero.
+    #[must_use]
+    pub fn spin(signal: &str, rate: f64) -> Self {
+        Self::default().with_value(signal, rate)
+    }
+
+    /// A constant base acceleration: the rate of signal `signal` (a
+    /// base-velocity component) is `accel`; the velocity itself is frozen
+    /// at zero, which is exact as long as no angular velocity multiplies it.
+    #[must_use]
+    pub fn acceleration(signal: &str, accel: f64) -> Self {
+        Self::default().with_rate(signal, accel)
+    }
+
+    /// The same motion with signal `signal` frozen at `value` (its rate kept).
+    #[must_use]
+    pub fn with_value(mut self, signal: &str, value: f64) -> Self {
+        self.values.entry(signal.to_string()).or_default()[0] = value;
+        self
+    }
+
+    /// The same motion with the rate of signal `signal` frozen at `rate`
+    /// (its value kept).
+    #[must_use]
+    pub fn with_rate(mut self, signal: &str, rate: f64) -> Self {
+        self.values.entry(signal.to_string()).or_default()[1] = rate;
+        self
+    }
+
+    /// `[value, rate]` of signal `signal` (zero if not named).
+    #[must_use]
+    pub fn get(&self, signal: &str) -> [f64; 2] {
+        self.values.get(signal).copied().unwrap_or_default()
+    }
+
+    /// The named signals with their `[value, rate]`, sorted by name.
+    pub fn iter(&self) -> impl Iterator<Item = (&str, [f64; 2])> + '_ {
+        self.values.iter().map(|(k, v)| (k.as_str(), *v))
+    }
+
+    /// The values in the order of `signals` (a system's
+    /// [`DerivedSystem::signals`]), as a frozen motion source.
+    ///
+    /// # Errors
+    /// [`UnknownSignal`] if this motion names a signal not in `signals`.
+    pub fn bind<S: AsRef<str>>(&self, signals: &[S]) -> Result<Frozen, UnknownSignal> {
+        let names: Vec<String> = signals.iter().map(|s| s.as_ref().to_string()).collect();
+        let mut values = vec![[0.0; 2]; names.len()];
+        for (name, v) in &self.values {
+            values[signal_index(&names, name)?] = *v;
+        }
+        Ok(Frozen(values))
     }
 }
 
-/// A steady spin at `rate` (rad/s) about frame axis `axis` (0, 1, 2 for
-/// `a1, a2, a3`), everything else zero.
-///
-/// # Panics
-/// If `axis > 2`.
-#[must_use]
-pub fn steady_spin(axis: usize, rate: f64) -> MotionState {
-    assert!(axis < 3, "spin axis must be 0, 1 or 2");
-    let mut m = MotionState::default();
-    m.values[W1 + axis][0] = rate;
-    m
+/// A motion source that returns the same values at every time: a frozen
+/// steady motion in a system's signal order ([`SteadyMotion::bind`]), for
+/// building a [`GenericSystem`] whose coefficients are those of
+/// [`SteadyModel::linearize`]. Signals beyond the vector are zero.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Frozen(pub Vec<[f64; 2]>);
+
+impl MotionSource for Frozen {
+    fn fill(&self, _t: f64, values: &mut [[f64; 2]]) {
+        for (k, slot) in values.iter_mut().enumerate() {
+            *slot = self.0.get(k).copied().unwrap_or_default();
+        }
+    }
 }
 
-/// A constant base acceleration `accel` along frame axis `axis` (the rate
-/// of `v1`, `v2` or `v3`; the velocity itself is frozen at zero, which is
-/// exact as long as no angular velocity multiplies it).
-///
-/// # Panics
-/// If `axis > 2`.
+/// [`SteadyMotion::spin`]: signal `signal` held at `rate`.
 #[must_use]
-pub fn steady_acceleration(axis: usize, accel: f64) -> MotionState {
-    assert!(axis < 3, "acceleration axis must be 0, 1 or 2");
-    let mut m = MotionState::default();
-    m.values[V1 + axis][1] = accel;
-    m
+pub fn steady_spin(signal: &str, rate: f64) -> SteadyMotion {
+    SteadyMotion::spin(signal, rate)
+}
+
+/// [`SteadyMotion::acceleration`]: the rate of signal `signal` held at `accel`.
+#[must_use]
+pub fn steady_acceleration(signal: &str, accel: f64) -> SteadyMotion {
+    SteadyMotion::acceleration(signal, accel)
 }
 
 /// `sqrt(EI / (rho L^4))` (rad/s) from the constants `L`, `rho` and the
@@ -437,6 +497,7 @@ pub struct SteadyModel {
     terms: Vec<PlacedTerm>,
     mass: DMatrix<f64>,
     chol: Cholesky<f64, Dyn>,
+    signals: Vec<String>,
     constants: BTreeMap<String, f64>,
 }
 
@@ -461,6 +522,7 @@ impl SteadyModel {
         SteadyModel::from_parts(
             sys.coordinate_layout().to_vec(),
             sys.term_matrices(),
+            sys.signals().to_vec(),
             params.constants.clone(),
         )
     }
@@ -478,6 +540,7 @@ impl SteadyModel {
         SteadyModel::from_parts(
             sys.coordinate_layout().to_vec(),
             sys.term_matrices(),
+            sys.signals().to_vec(),
             constants,
         )
     }
@@ -485,6 +548,7 @@ impl SteadyModel {
     fn from_parts(
         layout: Vec<CoordinateBlock>,
         terms: &[TermMatrix],
+        signals: Vec<String>,
         constants: BTreeMap<String, f64>,
     ) -> Result<SteadyModel, FrequencyError> {
         let n: usize = layout.iter().map(|b| b.count).sum();
@@ -527,7 +591,7 @@ impl SteadyModel {
                 motion: tm.motion.clone(),
             });
         }
-        let mass = assemble_terms(&placed, n, Slot::Mass, &MotionState::default());
+        let mass = assemble_terms(&placed, n, Slot::Mass, &vec![[0.0; 2]; signals.len()]);
         let scale = mass.amax();
         let asymmetry = if scale > 0.0 {
             (&mass - mass.transpose()).amax() / scale
@@ -545,12 +609,24 @@ impl SteadyModel {
             terms: placed,
             mass,
             chol,
+            signals,
             constants,
         })
     }
 
-    fn assemble(&self, slot: Slot, motion: &MotionState) -> DMatrix<f64> {
-        assemble_terms(&self.terms, self.n, slot, motion)
+    fn assemble(&self, slot: Slot, values: &[[f64; 2]]) -> DMatrix<f64> {
+        assemble_terms(&self.terms, self.n, slot, values)
+    }
+
+    /// `motion` in the system's signal order.
+    fn values(&self, motion: &SteadyMotion) -> Result<Vec<[f64; 2]>, FrequencyError> {
+        Ok(motion.bind(&self.signals)?.0)
+    }
+
+    /// The system's motion signals, in order ([`DerivedSystem::signals`]).
+    #[must_use]
+    pub fn signals(&self) -> &[String] {
+        &self.signals
     }
 
     /// Number of coordinates.
@@ -573,15 +649,19 @@ impl SteadyModel {
     }
 
     /// The constant-coefficient matrices at the steady motion `motion`.
-    #[must_use]
-    pub fn linearize(&self, motion: &MotionState) -> Linearized {
-        Linearized {
+    ///
+    /// # Errors
+    /// [`FrequencyError::UnknownSignal`] if `motion` names a signal the
+    /// system lacks.
+    pub fn linearize(&self, motion: &SteadyMotion) -> Result<Linearized, FrequencyError> {
+        let v = self.values(motion)?;
+        Ok(Linearized {
             mass: self.mass.clone(),
-            gyroscopic: self.assemble(Slot::Gyroscopic, motion),
-            stiffness: self.assemble(Slot::Stiffness, motion),
-            forcing: self.assemble(Slot::Forcing, motion).column(0).into_owned(),
+            gyroscopic: self.assemble(Slot::Gyroscopic, &v),
+            stiffness: self.assemble(Slot::Stiffness, &v),
+            forcing: self.assemble(Slot::Forcing, &v).column(0).into_owned(),
             layout: self.layout.clone(),
-        }
+        })
     }
 
     /// `L^-1 A L^-T` for `M = L L^T`.
@@ -607,9 +687,13 @@ impl SteadyModel {
     /// stiffness.
     ///
     /// # Errors
-    /// The symmetric eigenvalue iteration failed (non-finite matrices).
-    pub fn stiffness_eigenvalues(&self, motion: &MotionState) -> Result<Vec<f64>, FrequencyError> {
-        let k = symmetric_part(&self.assemble(Slot::Stiffness, motion));
+    /// The symmetric eigenvalue iteration failed (non-finite matrices), or
+    /// `motion` names an unknown signal.
+    pub fn stiffness_eigenvalues(
+        &self,
+        motion: &SteadyMotion,
+    ) -> Result<Vec<f64>, FrequencyError> {
+        let k = symmetric_part(&self.assemble(Slot::Stiffness, &self.values(motion)?));
         let kt = symmetric_part(&self.reduce(&k));
         let eig = symmetric_eigen(kt)?;
         let mut v: Vec<f64> = eig.eigenvalues.iter().copied().collect();
@@ -621,13 +705,14 @@ impl SteadyModel {
     /// `motion` (see the module documentation).
     ///
     /// # Errors
-    /// An eigenvalue iteration failed (non-finite matrices).
+    /// An eigenvalue iteration failed (non-finite matrices), or `motion`
+    /// names an unknown signal.
     pub fn analyze(
         &self,
-        motion: &MotionState,
+        motion: &SteadyMotion,
         options: &EigenOptions,
     ) -> Result<Analysis, FrequencyError> {
-        let lin = self.linearize(motion);
+        let lin = self.linearize(motion)?;
         let ks = symmetric_part(&lin.stiffness);
         let kt_full = self.reduce(&lin.stiffness);
         let kt_sym = symmetric_part(&self.reduce(&ks));
@@ -854,7 +939,7 @@ impl SteadyModel {
     /// An eigenvalue iteration failed, or `samples == 0`.
     pub fn critical_parameter(
         &self,
-        family: impl Fn(f64) -> MotionState,
+        family: impl Fn(f64) -> SteadyMotion,
         limit: f64,
         samples: usize,
     ) -> Result<Option<f64>, FrequencyError> {
@@ -896,52 +981,46 @@ impl SteadyModel {
         Ok(Some(0.5 * (lo + hi)))
     }
 
-    /// The spin rate (rad/s, `0 < w <= max_rate`) about frame axis `axis`
-    /// (0, 1, 2) at which the effective stiffness first loses definiteness:
-    /// for the classical linear model spinning about an axis normal to the
-    /// beam, the first bending frequency in the plane of rotation (in
-    /// dimensionless form `gamma = 3.516`); beyond it a single negative
-    /// stiffness eigenvalue makes the motion divergent. `Ok(None)` if there
-    /// is none up to `max_rate` (the hybrid model stiffens instead).
+    /// The spin rate (rad/s, `0 < w <= max_rate`), the value of the
+    /// angular-velocity signal `signal` (e.g. `w3` for a spin about `a3`),
+    /// at which the effective stiffness first loses definiteness: for the
+    /// classical linear model spinning about an axis normal to the beam, the
+    /// first bending frequency in the plane of rotation (in dimensionless
+    /// form `gamma = 3.516`); beyond it a single negative stiffness
+    /// eigenvalue makes the motion divergent. `Ok(None)` if there is none up
+    /// to `max_rate` (the hybrid model stiffens instead).
     ///
     /// # Errors
-    /// As [`SteadyModel::critical_parameter`]; `axis > 2`.
+    /// As [`SteadyModel::critical_parameter`]; an unknown signal.
     pub fn critical_spin_speed(
         &self,
-        axis: usize,
+        signal: &str,
         max_rate: f64,
     ) -> Result<Option<f64>, FrequencyError> {
-        if axis > 2 {
-            return Err(FrequencyError::InvalidInput(format!(
-                "spin axis {axis} is not 0, 1 or 2"
-            )));
-        }
-        self.critical_parameter(|w| steady_spin(axis, w), max_rate, 256)
+        signal_index(&self.signals, signal)?;
+        self.critical_parameter(|w| SteadyMotion::spin(signal, w), max_rate, 256)
     }
 
     /// The constant base acceleration (m/s^2, between 0 and `limit`, either
-    /// sign) along frame axis `axis` at which the beam buckles under its own
+    /// sign), the rate of the base-velocity signal `signal` (e.g. `v1` for
+    /// an acceleration along `a1`), at which the beam buckles under its own
     /// distributed inertia load: the effective stiffness loses definiteness,
-    /// the first frequency goes to zero. For the hybrid model and `axis = 0`
-    /// a positive acceleration (the base pushing the beam along its own
-    /// axis) compresses it; a uniform cantilever buckles at
+    /// the first frequency goes to zero. For the hybrid model and `v1` a
+    /// positive acceleration (the base pushing the beam along its own axis)
+    /// compresses it; a uniform cantilever buckles at
     /// `rho a L^3 / EI = 7.837`. `Ok(None)` if nothing buckles up to `limit`
     /// (the classical linear model never does: its stiffness ignores the
     /// axial load).
     ///
     /// # Errors
-    /// As [`SteadyModel::critical_parameter`]; `axis > 2`.
+    /// As [`SteadyModel::critical_parameter`]; an unknown signal.
     pub fn buckling_acceleration(
         &self,
-        axis: usize,
+        signal: &str,
         limit: f64,
     ) -> Result<Option<f64>, FrequencyError> {
-        if axis > 2 {
-            return Err(FrequencyError::InvalidInput(format!(
-                "acceleration axis {axis} is not 0, 1 or 2"
-            )));
-        }
-        self.critical_parameter(|a| steady_acceleration(axis, a), limit, 256)
+        signal_index(&self.signals, signal)?;
+        self.critical_parameter(|a| SteadyMotion::acceleration(signal, a), limit, 256)
     }
 
     /// [`SteadyModel::analyze`] at each parameter value of a family of
@@ -952,7 +1031,7 @@ impl SteadyModel {
     pub fn campbell(
         &self,
         parameters: &[f64],
-        family: impl Fn(f64) -> MotionState,
+        family: impl Fn(f64) -> SteadyMotion,
         options: &EigenOptions,
     ) -> Result<Vec<Analysis>, FrequencyError> {
         parameters
@@ -966,12 +1045,12 @@ fn assemble_terms(
     terms: &[PlacedTerm],
     n: usize,
     slot: Slot,
-    motion: &MotionState,
+    values: &[[f64; 2]],
 ) -> DMatrix<f64> {
     let cols = if slot == Slot::Forcing { 1 } else { n };
     let mut out = DMatrix::zeros(n, cols);
     for t in terms.iter().filter(|t| t.slot == slot) {
-        let f = t.motion.eval(&motion.values);
+        let f = t.motion.eval(values);
         if f == 0.0 {
             continue;
         }

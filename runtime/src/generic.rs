@@ -14,7 +14,8 @@
 use crate::assemble::{AssembleError, KernelContext, kernel_matrix, output_term_matrix};
 use crate::ir::{CoordRef, DerivedSystem, MotionPoly, TermKind};
 use crate::modes::{ModeFamily, family_by_name};
-use crate::motion::MotionSource;
+use crate::motion::{MotionSource, UnknownSignal};
+use crate::profile::{BoundMotion, Motion};
 use crate::quadrature::QuadratureOptions;
 use crate::system::{FirstOrderSystem, Outputs};
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn, LU};
@@ -80,14 +81,19 @@ pub enum GenericError {
     },
     /// A motion factor refers to a signal or derivative that does not exist.
     #[error(
-        "motion factor refers to signal {signal} derivative {derivative} (only 6 signals, rates up to 1)"
+        "motion factor refers to signal {signal} derivative {derivative} (the system has {count} signals, rates up to 1)"
     )]
     InvalidSignal {
         /// Signal position.
         signal: u8,
         /// Derivative order.
         derivative: u8,
+        /// Number of signals of the system.
+        count: usize,
     },
+    /// A motion names a signal the system does not have.
+    #[error(transparent)]
+    UnknownSignal(#[from] UnknownSignal),
     /// The mass matrix is singular or numerically so.
     #[error("the mass matrix is singular or ill-conditioned (pivot ratio {ratio:e})")]
     SingularMass {
@@ -400,16 +406,30 @@ pub struct GenericSystem<M: MotionSource> {
     outputs: Vec<OutputEval>,
     output_names: Vec<&'static str>,
     time_invariant: bool,
-    scratch: Mutex<DVector<f64>>,
+    signals: Vec<String>,
+    scratch: Mutex<Scratch>,
 }
 
-fn check_signals(motion: &MotionPoly) -> Result<(), GenericError> {
+/// Buffers of the right-hand side, sized at construction: the residual and
+/// the motion values (one `[value, rate]` per signal). The signal count is
+/// the description's, unbounded, so the motion buffer lives here rather
+/// than in a fixed-capacity stack array; a `Mutex` (not a `Cell`/`RefCell`)
+/// keeps the system `Sync`, so integrators may share it across threads. An
+/// evaluation that finds the buffers in use by another thread allocates its
+/// own instead of waiting.
+struct Scratch {
+    residual: DVector<f64>,
+    motion: Vec<[f64; 2]>,
+}
+
+fn check_signals(motion: &MotionPoly, count: usize) -> Result<(), GenericError> {
     for m in &motion.terms {
         for (s, _) in &m.factors {
-            if s.signal >= 6 || s.derivative >= 2 {
+            if usize::from(s.signal) >= count || s.derivative >= 2 {
                 return Err(GenericError::InvalidSignal {
                     signal: s.signal,
                     derivative: s.derivative,
+                    count,
                 });
             }
         }
@@ -417,7 +437,24 @@ fn check_signals(motion: &MotionPoly) -> Result<(), GenericError> {
     Ok(())
 }
 
-const NO_MOTION: [[f64; 2]; 6] = [[0.0; 2]; 6];
+impl GenericSystem<BoundMotion> {
+    /// Assemble `system` with `params`, driven by `motion` bound by name to
+    /// the system's signals ([`Motion::bind`]). The system is declared
+    /// time-invariant if `params` says so or every profile is constant.
+    ///
+    /// # Errors
+    /// [`GenericError::UnknownSignal`] if `motion` names a signal the system
+    /// lacks; otherwise as [`GenericSystem::new`].
+    pub fn with_motion(
+        system: &DerivedSystem,
+        params: &Parameters,
+        motion: &Motion,
+    ) -> Result<Self, GenericError> {
+        let bound = motion.bind(&system.signals)?;
+        let invariant = params.time_invariant || bound.is_time_invariant();
+        Ok(GenericSystem::new(system, params, bound)?.with_time_invariant(invariant))
+    }
+}
 
 impl<M: MotionSource> GenericSystem<M> {
     /// Assemble `system` with `params`, driven by `motion`.
@@ -453,13 +490,14 @@ impl<M: MotionSource> GenericSystem<M> {
         let mut g0 = DMatrix::zeros(n, n);
         let mut f0 = DVector::zeros(n);
         let mut varying = Vec::new();
+        let no_motion = vec![[0.0; 2]; system.signals.len()];
         for tm in &terms {
-            check_signals(&tm.motion)?;
+            check_signals(&tm.motion, system.signals.len())?;
             let row = offset(&tm.row_field).unwrap_or(0);
             let (rows, cols) = tm.matrix.shape();
             let constant = tm.motion.is_constant();
             let factor = if constant {
-                tm.motion.eval(&NO_MOTION)
+                tm.motion.eval(&no_motion)
             } else {
                 0.0
             };
@@ -574,7 +612,11 @@ impl<M: MotionSource> GenericSystem<M> {
             outputs,
             output_names,
             time_invariant,
-            scratch: Mutex::new(DVector::zeros(n)),
+            signals: system.signals.clone(),
+            scratch: Mutex::new(Scratch {
+                residual: DVector::zeros(n),
+                motion: no_motion,
+            }),
         })
     }
 
@@ -590,6 +632,22 @@ impl<M: MotionSource> GenericSystem<M> {
     /// The prescribed motion.
     pub fn motion(&self) -> &M {
         &self.motion
+    }
+
+    /// The system's motion signals, in the order the motion source fills
+    /// them ([`DerivedSystem::signals`]).
+    #[must_use]
+    pub fn signals(&self) -> &[String] {
+        &self.signals
+    }
+
+    /// The motion values at `t`, one `[value, rate]` per signal (allocates;
+    /// the right-hand side uses its own buffer).
+    #[must_use]
+    pub fn motion_values(&self, t: f64) -> Vec<[f64; 2]> {
+        let mut values = vec![[0.0; 2]; self.signals.len()];
+        self.motion.fill(t, &mut values);
+        values
     }
 
     /// Number of coordinates (half the state dimension).
@@ -623,7 +681,7 @@ impl<M: MotionSource> GenericSystem<M> {
     }
 
     fn accumulate(&self, target: Target, t: f64, dest: &mut DMatrix<f64>) {
-        let values = self.motion.at(t).values;
+        let values = self.motion_values(t);
         for v in self.varying.iter().filter(|v| v.target == target) {
             let f = v.motion.eval(&values);
             let mut block = dest.view_mut((v.row, v.col), v.matrix.shape());
@@ -651,7 +709,7 @@ impl<M: MotionSource> GenericSystem<M> {
     #[must_use]
     pub fn forcing_at(&self, t: f64) -> DVector<f64> {
         let mut f = self.f0.clone();
-        let values = self.motion.at(t).values;
+        let values = self.motion_values(t);
         for v in self.varying.iter().filter(|v| v.target == Target::Forcing) {
             let factor = v.motion.eval(&values);
             f.rows_mut(v.row, v.matrix.nrows())
@@ -748,22 +806,30 @@ impl<M: MotionSource> FirstOrderSystem for GenericSystem<M> {
         }
         let mut guard = self.scratch.try_lock();
         let mut local;
-        let r: &mut DVector<f64> = match guard.as_deref_mut() {
-            Ok(r) => r,
+        let scratch: &mut Scratch = match guard.as_deref_mut() {
+            Ok(s) => s,
             Err(_) => {
-                local = DVector::zeros(n);
+                local = Scratch {
+                    residual: DVector::zeros(n),
+                    motion: vec![[0.0; 2]; self.signals.len()],
+                };
                 &mut local
             }
         };
+        let Scratch {
+            residual: r,
+            motion: values,
+        } = scratch;
         let q = y.rows(0, n);
         let qd = y.rows(n, n);
         r.copy_from(&self.f0);
         r.gemv(-1.0, &self.k0, &q, 1.0);
         r.gemv(-1.0, &self.g0, &qd, 1.0);
         if !self.varying.is_empty() {
-            let values = self.motion.at(t).values;
+            values.fill([0.0; 2]);
+            self.motion.fill(t, values);
             for v in &self.varying {
-                let f = v.motion.eval(&values);
+                let f = v.motion.eval(values);
                 if f == 0.0 {
                     continue;
                 }

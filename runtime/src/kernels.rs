@@ -24,6 +24,9 @@ pub enum KernelError {
     /// The assembled mass matrix cannot be inverted.
     #[error("the mass matrix of the kept coordinates is singular")]
     SingularMass,
+    /// A motion names a signal the kernel's model does not have.
+    #[error(transparent)]
+    UnknownSignal(#[from] crate::motion::UnknownSignal),
 }
 
 /// Include the kernels generated under `name` (the `out_name` of the build

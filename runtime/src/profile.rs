@@ -1,5 +1,6 @@
-//! Prescribed motion profiles: the time histories of the six rigid-body
-//! signals (`w1 w2 w3 v1 v2 v3`), each with its exact first derivative.
+//! Prescribed motion profiles: the time histories of a system's motion
+//! signals, each with its exact first derivative, and [`Motion`], a set of
+//! profiles by signal name that binds to a system's signal order.
 //!
 //! The equations need both a signal and its rate (`dw3`, `dv1`, ...), so every
 //! [`Profile`] evaluates its derivative in closed form; nothing here
@@ -9,7 +10,9 @@
 use std::f64::consts::PI;
 use std::path::Path;
 
-use crate::motion::{MotionSource, MotionState};
+use std::collections::BTreeMap;
+
+use crate::motion::{MotionSource, UnknownSignal, signal_index};
 
 /// Fewest rows a [`TableProfile`] accepts: a not-a-knot cubic spline needs
 /// four points (with fewer, the end conditions determine nothing).
@@ -66,9 +69,45 @@ pub enum Profile {
 }
 
 impl Profile {
+    /// `Constant { value }`.
+    #[must_use]
+    pub fn constant(value: f64) -> Self {
+        Profile::Constant { value }
+    }
+
     /// `Ramp` with `initial = 0`.
+    #[must_use]
     pub fn ramp(rate: f64) -> Self {
         Profile::Ramp { rate, initial: 0.0 }
+    }
+
+    /// `SpinUp { final_value, ramp_time }`: the seed paper's spin-up to
+    /// `final_value` in `ramp_time`.
+    #[must_use]
+    pub fn spin_up(final_value: f64, ramp_time: f64) -> Self {
+        Profile::SpinUp {
+            final_value,
+            ramp_time,
+        }
+    }
+
+    /// `OneMinusCos { amplitude, frequency }`: `A (1 - cos(f t))`.
+    #[must_use]
+    pub fn one_minus_cos(amplitude: f64, frequency: f64) -> Self {
+        Profile::OneMinusCos {
+            amplitude,
+            frequency,
+        }
+    }
+
+    /// `Sine { amplitude, frequency, phase }`: `A sin(f t + phase)`.
+    #[must_use]
+    pub fn sine(amplitude: f64, frequency: f64, phase: f64) -> Self {
+        Profile::Sine {
+            amplitude,
+            frequency,
+            phase,
+        }
     }
 
     /// The signal at `t`.
@@ -485,60 +524,151 @@ fn not_a_knot_slopes(x: &[f64], y: &[f64]) -> Vec<f64> {
     s
 }
 
-/// The six motion signals `w1 w2 w3 v1 v2 v3` as profiles.
+/// A prescribed motion: a [`Profile`] per signal, by signal name. A signal
+/// not named is identically zero.
+///
+/// The names are those of the model's description
+/// ([`crate::ir::DerivedSystem::signals`]; `w1 w2 w3 v1 v2 v3` for the
+/// shipped models). A motion is checked against a system when it is bound
+/// to it ([`Motion::bind`]), which also fixes the order the system reads.
+///
+/// ```
+/// use kanegen_runtime::profile::{Motion, Profile};
+/// let m = Motion::at_rest().with("w3", Profile::spin_up(6.0, 15.0));
+/// assert_eq!(m.names().collect::<Vec<_>>(), ["w3"]);
+/// let signals: Vec<String> = ["w1", "w2", "w3"].map(String::from).to_vec();
+/// assert!(m.bind(&signals).is_ok());
+/// assert!(Motion::at_rest().with("v9", Profile::constant(1.0)).bind(&signals).is_err());
+/// ```
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Motion {
-    /// The profiles, in the order `w1 w2 w3 v1 v2 v3`.
-    pub signals: [Profile; 6],
+    signals: BTreeMap<String, Profile>,
 }
 
 impl Motion {
-    /// Index of `w1` in [`Motion::signals`].
-    pub const W1: usize = 0;
-    /// Index of `w2`.
-    pub const W2: usize = 1;
-    /// Index of `w3`.
-    pub const W3: usize = 2;
-    /// Index of `v1`.
-    pub const V1: usize = 3;
-    /// Index of `v2`.
-    pub const V2: usize = 4;
-    /// Index of `v3`.
-    pub const V3: usize = 5;
-
-    /// All six signals zero (the base at rest).
+    /// Every signal zero (the base at rest).
+    #[must_use]
     pub fn at_rest() -> Self {
         Self::default()
     }
 
-    /// Replace signal `index` (one of [`Motion::W1`] ... [`Motion::V3`]);
-    /// an index above 5 leaves the motion unchanged.
+    /// The same motion with signal `name` following `profile` (replacing
+    /// any profile it had).
     #[must_use]
-    pub fn with(mut self, index: usize, profile: Profile) -> Self {
-        if let Some(slot) = self.signals.get_mut(index) {
-            *slot = profile;
-        }
+    pub fn with(mut self, name: impl Into<String>, profile: Profile) -> Self {
+        self.set(name, profile);
         self
+    }
+
+    /// Let signal `name` follow `profile`; returns the profile it had, if any.
+    pub fn set(&mut self, name: impl Into<String>, profile: Profile) -> Option<Profile> {
+        self.signals.insert(name.into(), profile)
+    }
+
+    /// The profile of signal `name`, if the motion names it (a signal not
+    /// named is zero).
+    #[must_use]
+    pub fn get(&self, name: &str) -> Option<&Profile> {
+        self.signals.get(name)
+    }
+
+    /// The names of the signals this motion gives a profile, sorted.
+    pub fn names(&self) -> impl Iterator<Item = &str> + '_ {
+        self.signals.keys().map(String::as_str)
+    }
+
+    /// The named signals and their profiles, sorted by name.
+    pub fn iter(&self) -> impl Iterator<Item = (&str, &Profile)> + '_ {
+        self.signals.iter().map(|(k, v)| (k.as_str(), v))
     }
 
     /// Whether every signal is constant, so that systems driven by this motion
     /// are time-invariant.
+    #[must_use]
     pub fn is_time_invariant(&self) -> bool {
-        self.signals.iter().all(Profile::is_constant)
+        self.signals.values().all(Profile::is_constant)
     }
 
     /// Check that every tabulated signal spans `[t0, t1]`.
+    ///
+    /// # Errors
+    /// The first table that does not ([`TableError::NotCovered`]).
     pub fn covers(&self, t0: f64, t1: f64) -> Result<(), TableError> {
-        self.signals.iter().try_for_each(|p| p.covers(t0, t1))
+        self.signals.values().try_for_each(|p| p.covers(t0, t1))
+    }
+
+    /// Bind to a system whose signals are `signals` (its
+    /// [`crate::ir::DerivedSystem::signals`], or a generated kernel's
+    /// `SIGNALS`): the profiles in that order, zero for the signals this
+    /// motion does not name.
+    ///
+    /// # Errors
+    /// [`UnknownSignal`] if this motion names a signal the system lacks.
+    pub fn bind<S: AsRef<str>>(&self, signals: &[S]) -> Result<BoundMotion, UnknownSignal> {
+        let names: Vec<String> = signals.iter().map(|s| s.as_ref().to_string()).collect();
+        for name in self.signals.keys() {
+            signal_index(&names, name)?;
+        }
+        let profiles = names
+            .iter()
+            .map(|n| self.signals.get(n).cloned().unwrap_or_default())
+            .collect();
+        Ok(BoundMotion {
+            signals: names,
+            profiles,
+        })
     }
 }
 
-impl MotionSource for Motion {
-    fn at(&self, t: f64) -> MotionState {
-        let mut state = MotionState::default();
-        for (slot, profile) in state.values.iter_mut().zip(&self.signals) {
+/// A [`Motion`] bound to one system's signal order ([`Motion::bind`]): a
+/// [`MotionSource`] whose `fill` evaluates the profiles without allocating.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BoundMotion {
+    signals: Vec<String>,
+    profiles: Vec<Profile>,
+}
+
+impl BoundMotion {
+    /// The system's signal names, in the order `fill` writes them.
+    #[must_use]
+    pub fn signals(&self) -> &[String] {
+        &self.signals
+    }
+
+    /// The profiles, in the order of [`BoundMotion::signals`].
+    #[must_use]
+    pub fn profiles(&self) -> &[Profile] {
+        &self.profiles
+    }
+
+    /// The profile of signal `name`, if the system has that signal.
+    #[must_use]
+    pub fn profile(&self, name: &str) -> Option<&Profile> {
+        let k = self.signals.iter().position(|s| s == name)?;
+        self.profiles.get(k)
+    }
+
+    /// Whether every signal is constant.
+    #[must_use]
+    pub fn is_time_invariant(&self) -> bool {
+        self.profiles.iter().all(Profile::is_constant)
+    }
+
+    /// Check that every tabulated signal spans `[t0, t1]`.
+    ///
+    /// # Errors
+    /// The first table that does not ([`TableError::NotCovered`]).
+    pub fn covers(&self, t0: f64, t1: f64) -> Result<(), TableError> {
+        self.profiles.iter().try_for_each(|p| p.covers(t0, t1))
+    }
+}
+
+impl MotionSource for BoundMotion {
+    /// `values[k] = [value, rate]` of the `k`-th profile (entries beyond
+    /// the profiles are left as they are).
+    fn fill(&self, t: f64, values: &mut [[f64; 2]]) {
+        for (slot, profile) in values.iter_mut().zip(&self.profiles) {
             *slot = [profile.value(t), profile.rate(t)];
         }
-        state
     }
 }

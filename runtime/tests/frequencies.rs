@@ -14,7 +14,7 @@ use kanegen_runtime::frequencies::{
 use kanegen_runtime::generic::Parameters;
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::modes::cantilever_root;
-use kanegen_runtime::motion::MotionState;
+use kanegen_runtime::frequencies::SteadyMotion;
 use nalgebra::Complex;
 
 /// Flapwise (out of the plane of rotation) first-mode dimensionless
@@ -99,11 +99,11 @@ fn scale() -> f64 {
     characteristic_frequency(&constants(), "EIyy").unwrap()
 }
 
-fn spin3(gamma: f64) -> MotionState {
-    steady_spin(2, gamma * scale())
+fn spin3(gamma: f64) -> SteadyMotion {
+    steady_spin("w3", gamma * scale())
 }
 
-fn first(m: &SteadyModel, motion: &MotionState) -> f64 {
+fn first(m: &SteadyModel, motion: &SteadyMotion) -> f64 {
     m.analyze(motion, &EigenOptions::default()).unwrap().modes[0].frequency / scale()
 }
 
@@ -156,7 +156,7 @@ fn cl_fails_flapwise_and_chordwise() {
         assert!((sigma * sigma - (g * g - beta2 * beta2)).abs() < 1e-8 * g * g);
     }
     let crit = chord
-        .critical_spin_speed(2, 12.0 * scale())
+        .critical_spin_speed("w3", 12.0 * scale())
         .unwrap()
         .unwrap()
         / scale();
@@ -166,7 +166,7 @@ fn cl_fails_flapwise_and_chordwise() {
     // between axial and chordwise) diverges at the same speed.
     let full = model("cl", [2, 4, 4]);
     let crit_full = full
-        .critical_spin_speed(2, 12.0 * scale())
+        .critical_spin_speed("w3", 12.0 * scale())
         .unwrap()
         .unwrap()
         / scale();
@@ -183,7 +183,7 @@ fn cl_fails_flapwise_and_chordwise() {
 
     // HDV: stiffening, no critical speed.
     let hdv = model("hdv", [2, 6, 6]);
-    assert_eq!(hdv.critical_spin_speed(2, 12.0 * scale()).unwrap(), None);
+    assert_eq!(hdv.critical_spin_speed("w3", 12.0 * scale()).unwrap(), None);
     assert_eq!(
         hdv.analyze(&spin3(12.0), &EigenOptions::default())
             .unwrap()
@@ -233,7 +233,7 @@ fn companion_solver_is_accurate() {
         assert!((x - y).abs() < 1e-10 * y, "{x} vs {y}");
     }
     // Residual of (M s^2 + G s + K) v, relative to |M s^2 v| + |K v|.
-    let lin = coupled.linearize(&motion);
+    let lin = coupled.linearize(&motion).unwrap();
     let c = |m: &nalgebra::DMatrix<f64>| m.map(|x| Complex::new(x, 0.0));
     let (mm, gg, kk) = (c(&lin.mass), c(&lin.gyroscopic), c(&lin.stiffness));
     for mode in &a.modes {
@@ -249,7 +249,7 @@ fn companion_solver_is_accurate() {
         assert!(a.growth_rate.abs() < 1e-9 * a.modes.last().unwrap().frequency);
     }
     // Symmetric solver: mass-normalized real shapes.
-    let lin = plain.linearize(&motion);
+    let lin = plain.linearize(&motion).unwrap();
     for mode in &b.modes {
         let v = mode.shape.map(|z| z.re);
         assert!(mode.shape.iter().all(|z| z.im == 0.0));
@@ -271,7 +271,7 @@ fn hdv_buckles_under_axial_acceleration() {
     let unit = c["EIzz"] / (c["rho"] * c["L"].powi(3));
     for counts in [[0, 10, 0], [0, 0, 10], [2, 6, 6]] {
         let m = model("hdv", counts);
-        let a = m.buckling_acceleration(0, 20.0 * unit).unwrap().unwrap();
+        let a = m.buckling_acceleration("v1", 20.0 * unit).unwrap().unwrap();
         let rel = (load(a) - GREENHILL) / GREENHILL;
         println!(
             "HDV {counts:?}: buckling at rho a L^3/EI = {:.6} (rel. {rel:+.1e})",
@@ -281,7 +281,7 @@ fn hdv_buckles_under_axial_acceleration() {
         // The first frequency goes to zero there.
         let near = m
             .analyze(
-                &steady_acceleration(0, 0.9999 * a),
+                &steady_acceleration("v1", 0.9999 * a),
                 &EigenOptions::default(),
             )
             .unwrap();
@@ -292,15 +292,15 @@ fn hdv_buckles_under_axial_acceleration() {
             near.modes[0].frequency
         );
         let beyond = m
-            .analyze(&steady_acceleration(0, 1.01 * a), &EigenOptions::default())
+            .analyze(&steady_acceleration("v1", 1.01 * a), &EigenOptions::default())
             .unwrap();
         assert_eq!(beyond.stability, Stability::Divergence);
         // Pulling (negative dv1: tension) stiffens.
-        assert!(first(&m, &steady_acceleration(0, -a)) > cantilever_root(0).powi(2));
-        assert_eq!(m.buckling_acceleration(0, -20.0 * unit).unwrap(), None);
+        assert!(first(&m, &steady_acceleration("v1", -a)) > cantilever_root(0).powi(2));
+        assert_eq!(m.buckling_acceleration("v1", -20.0 * unit).unwrap(), None);
     }
     let cl = model("cl", [2, 6, 6]);
-    assert_eq!(cl.buckling_acceleration(0, 100.0 * unit).unwrap(), None);
+    assert_eq!(cl.buckling_acceleration("v1", 100.0 * unit).unwrap(), None);
 }
 
 /// Convergence of the HDV flapwise frequencies with the number of bending
@@ -351,11 +351,11 @@ fn hub_model_adds_the_hub_stiffening() {
     for name in ["hdv", "cl"] {
         let hub = build(&hub_model(name), [0, 4, 4], c.clone());
         let plain = model(name, [0, 4, 4]);
-        let k_hub = hub.linearize(&steady_spin(2, w)).stiffness;
-        let mut expect = plain.linearize(&steady_spin(2, w)).stiffness;
+        let k_hub = hub.linearize(&steady_spin("w3", w)).unwrap().stiffness;
+        let mut expect = plain.linearize(&steady_spin("w3", w)).unwrap().stiffness;
         if name == "hdv" {
-            let kg = plain.linearize(&steady_acceleration(0, -1.0)).stiffness
-                - plain.linearize(&MotionState::default()).stiffness;
+            let kg = plain.linearize(&steady_acceleration("v1", -1.0)).unwrap().stiffness
+                - plain.linearize(&SteadyMotion::default()).unwrap().stiffness;
             expect += kg * (w * w * r);
         }
         let err = (&k_hub - &expect).amax() / expect.amax();
@@ -375,18 +375,45 @@ fn hub_model_adds_the_hub_stiffening() {
 fn other_spin_axes() {
     let hdv = model("hdv", [0, 6, 6]);
     let a2 = hdv
-        .analyze(&steady_spin(1, 5.0 * scale()), &EigenOptions::default())
+        .analyze(&steady_spin("w2", 5.0 * scale()), &EigenOptions::default())
         .unwrap();
     let a3 = hdv.analyze(&spin3(5.0), &EigenOptions::default()).unwrap();
     for (x, y) in a2.frequencies_of("u2").iter().zip(a3.frequencies_of("u3")) {
         assert!((x - y).abs() < 1e-10 * y);
     }
     let cl = model("cl", [0, 6, 6]);
-    let m = steady_spin(0, 2.0 * scale());
+    let m = steady_spin("w1", 2.0 * scale());
     let h = hdv.analyze(&m, &EigenOptions::default()).unwrap();
     let c = cl.analyze(&m, &EigenOptions::default()).unwrap();
     assert_eq!(h.method, EigenMethod::Companion);
     for (x, y) in h.frequencies().iter().zip(c.frequencies()) {
         assert!((x - y).abs() < 1e-10 * y.max(1.0), "{x} vs {y}");
     }
+}
+
+/// Steady motions are by signal name: an unknown name is an error, not a
+/// silently ignored signal; value and rate of a signal compose.
+#[test]
+fn steady_motions_by_signal_name() {
+    let m = model("cl", [0, 3, 0]);
+    assert_eq!(m.signals(), ["w1", "w2", "w3", "v1", "v2", "v3"]);
+    for e in [
+        m.analyze(&steady_spin("w4", 1.0), &EigenOptions::default())
+            .unwrap_err(),
+        m.linearize(&steady_acceleration("a1", 1.0)).unwrap_err(),
+        m.critical_spin_speed("omega3", 1.0).unwrap_err(),
+        m.buckling_acceleration("dv1", 1.0).unwrap_err(),
+    ] {
+        assert!(
+            e.to_string().contains("(the model's signals: w1, w2, w3, v1, v2, v3)"),
+            "{e}"
+        );
+    }
+    let both = SteadyMotion::spin("w3", 2.0).with_rate("v1", -1.0);
+    assert_eq!(both.get("w3"), [2.0, 0.0]);
+    assert_eq!(both.get("v1"), [0.0, -1.0]);
+    assert_eq!(both.get("w1"), [0.0, 0.0]);
+    let frozen = both.bind(m.signals()).unwrap();
+    assert_eq!(frozen.0[2], [2.0, 0.0]);
+    assert_eq!(frozen.0[3], [0.0, -1.0]);
 }

@@ -5,7 +5,6 @@ use kanegen_runtime::assemble::{AssembleError, KernelContext, kernel_matrix};
 use kanegen_runtime::generic::{GenericError, GenericSystem, Parameters};
 use kanegen_runtime::ir::*;
 use kanegen_runtime::modes::{Cantilever, ModeFamily, cantilever_root};
-use kanegen_runtime::motion::MotionState;
 use kanegen_runtime::system::{FirstOrderSystem, Outputs};
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use std::collections::BTreeMap;
@@ -227,12 +226,10 @@ fn params(mu1: usize, mu2: usize) -> Parameters {
     }
 }
 
-fn spin(w1: f64, w3: f64, dw3: f64) -> impl Fn(f64) -> MotionState {
-    move |_t| {
-        let mut m = MotionState::default();
-        m.values[0] = [w1, 0.0];
-        m.values[2] = [w3, dw3];
-        m
+fn spin(w1: f64, w3: f64, dw3: f64) -> impl Fn(f64, &mut [[f64; 2]]) {
+    move |_t: f64, m: &mut [[f64; 2]]| {
+        m[0] = [w1, 0.0];
+        m[2] = [w3, dw3];
     }
 }
 
@@ -549,5 +546,44 @@ fn forty_mode_stiffness_is_diagonal() {
             assert!((m[(i, j)] - e).abs() < 1e-10 * m.amax());
         }
         assert!((m[(i, i)] - exact).abs() < 1e-10 * exact);
+    }
+}
+
+/// A motion by signal name binds to the system's signals: the same
+/// right-hand side as the equivalent closure, and an unknown name is an
+/// error naming the model's signals.
+#[test]
+fn motion_by_name() {
+    use kanegen_runtime::profile::{Motion, Profile};
+    let motion = Motion::at_rest()
+        .with("w1", Profile::constant(0.3))
+        .with("w3", Profile::ramp(0.5));
+    let by_name = GenericSystem::with_motion(&beam(), &params(2, 6), &motion).unwrap();
+    assert_eq!(by_name.signals(), ["w1", "w2", "w3", "v1", "v2", "v3"]);
+    assert!(!by_name.is_time_invariant());
+    let closure = GenericSystem::new(&beam(), &params(2, 6), |t: f64, m: &mut [[f64; 2]]| {
+        m[0] = [0.3, 0.0];
+        m[2] = [0.5 * t, 0.5];
+    })
+    .unwrap();
+    let y = DVector::from_fn(16, |i, _| 1e-3 * (i as f64 + 1.0).sin());
+    let (mut a, mut b) = (DVector::zeros(16), DVector::zeros(16));
+    for t in [0.0, 0.7, 3.0] {
+        by_name.rhs_inplace(t, &y, &mut a);
+        closure.rhs_inplace(t, &y, &mut b);
+        assert_eq!(a, b, "t = {t}");
+        assert_eq!(by_name.motion_values(t)[2], [0.5 * t, 0.5]);
+    }
+    let steady = Motion::at_rest().with("w3", Profile::constant(2.0));
+    let sys = GenericSystem::with_motion(&beam(), &params(2, 6), &steady).unwrap();
+    assert!(sys.is_time_invariant());
+    let unknown = Motion::at_rest().with("omega", Profile::constant(1.0));
+    match GenericSystem::with_motion(&beam(), &params(2, 6), &unknown) {
+        Err(GenericError::UnknownSignal(e)) => assert_eq!(
+            e.to_string(),
+            "unknown motion signal `omega` (the model's signals: w1, w2, w3, v1, v2, v3)"
+        ),
+        Err(e) => panic!("wrong error {e}"),
+        Ok(_) => panic!("an unknown signal was accepted"),
     }
 }

@@ -118,20 +118,47 @@ fn bad_tables_are_errors_naming_the_line() {
 
 #[test]
 fn motion_source_and_time_invariance() {
-    let m = Motion::at_rest().with(Motion::W1, Profile::Constant { value: 3.0 });
+    let signals: Vec<String> = ["w1", "w2", "w3", "v1", "v2", "v3"]
+        .map(String::from)
+        .to_vec();
+    let m = Motion::at_rest().with("w1", Profile::constant(3.0));
     assert!(m.is_time_invariant());
-    assert_eq!(m.at(1.0).values[0], [3.0, 0.0]);
-    let m = m.with(
-        Motion::V1,
-        Profile::OneMinusCos {
-            amplitude: 10.0,
-            frequency: 1.0,
-        },
-    );
+    let mut values = [[0.0; 2]; 6];
+    let bound = m.bind(&signals).unwrap();
+    assert!(bound.is_time_invariant());
+    bound.fill(1.0, &mut values);
+    assert_eq!(values[0], [3.0, 0.0]);
+    assert_eq!(values[1..], [[0.0; 2]; 5]);
+    let m = m.with("v1", Profile::one_minus_cos(10.0, 1.0));
     assert!(!m.is_time_invariant());
-    let s = m.at(0.5);
-    assert_abs_diff_eq!(s.values[3][0], 10.0 * (1.0 - 0.5f64.cos()), epsilon = 1e-15);
-    assert_abs_diff_eq!(s.values[3][1], 10.0 * 0.5f64.sin(), epsilon = 1e-15);
+    assert_eq!(m.names().collect::<Vec<_>>(), ["v1", "w1"]);
+    assert_eq!(m.get("v1"), Some(&Profile::one_minus_cos(10.0, 1.0)));
+    assert_eq!(m.get("v2"), None);
+    m.bind(&signals).unwrap().fill(0.5, &mut values);
+    assert_abs_diff_eq!(values[3][0], 10.0 * (1.0 - 0.5f64.cos()), epsilon = 1e-15);
+    assert_abs_diff_eq!(values[3][1], 10.0 * 0.5f64.sin(), epsilon = 1e-15);
+    // Bound to another order (a model with other or fewer signals).
+    let other: Vec<String> = ["v1", "w1"].map(String::from).to_vec();
+    let mut two = [[0.0; 2]; 2];
+    m.bind(&other).unwrap().fill(0.5, &mut two);
+    assert_eq!(two[1], [3.0, 0.0]);
+    assert_abs_diff_eq!(two[0][0], values[3][0], epsilon = 0.0);
+    // A signal the model lacks is an error naming it and the model's signals.
+    let e = m.bind(&["w1", "w2", "w3"]).unwrap_err();
+    assert_eq!(e.signal, "v1");
+    assert_eq!(
+        e.to_string(),
+        "unknown motion signal `v1` (the model's signals: w1, w2, w3)"
+    );
+    let mut m = Motion::at_rest();
+    assert_eq!(m.set("w3", Profile::spin_up(6.0, 15.0)), None);
+    assert_eq!(
+        m.set("w3", Profile::ramp(1.0)),
+        Some(Profile::SpinUp {
+            final_value: 6.0,
+            ramp_time: 15.0
+        })
+    );
     assert!(Profile::Zero.is_zero() && Profile::ramp(0.0).is_zero());
     assert!(!Profile::ramp(25.0).is_constant());
 }

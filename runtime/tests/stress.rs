@@ -21,7 +21,7 @@ use kanegen_runtime::generic::{GenericSystem, Parameters};
 use kanegen_runtime::integrate::{Method, SolverOptions, StepStatus, Stepper, solve};
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::modes::cantilever_root;
-use kanegen_runtime::motion::MotionState;
+use kanegen_runtime::frequencies::SteadyMotion;
 use kanegen_runtime::system::FirstOrderSystem;
 use nalgebra::DVector;
 
@@ -59,11 +59,11 @@ fn params(system: &DerivedSystem, counts: [usize; 3]) -> Parameters {
 fn frozen(
     name: &str,
     counts: [usize; 3],
-    motion: MotionState,
+    motion: &SteadyMotion,
 ) -> (GenericSystem<Frozen>, SteadyModel) {
     let d = kanegen::derive_model(name).unwrap().system;
     let p = params(&d, counts);
-    let sys = GenericSystem::new(&d, &p, Frozen(motion)).unwrap();
+    let sys = GenericSystem::new(&d, &p, motion.bind(&d.signals).unwrap()).unwrap();
     let model = SteadyModel::from_system(&sys, p.constants.clone()).unwrap();
     (sys, model)
 }
@@ -117,12 +117,12 @@ fn high_mode_counts() {
     let d = kanegen::derive_model("hdv").unwrap().system;
     let m40 = SteadyModel::new(&d, &params(&d, [0, 0, 40])).unwrap();
     let m30 = SteadyModel::new(&d, &params(&d, [0, 0, 30])).unwrap();
-    let lin = m40.linearize(&MotionState::default());
+    let lin = m40.linearize(&&SteadyMotion::default()).unwrap();
     let rho_l = 12.0;
     let defect = (&lin.mass / rho_l - nalgebra::DMatrix::identity(40, 40)).amax();
     assert!(defect < 1e-10, "mass defect {defect:e}");
     let a = m40
-        .analyze(&MotionState::default(), &EigenOptions::default())
+        .analyze(&SteadyMotion::default(), &EigenOptions::default())
         .unwrap();
     let mut worst: f64 = 0.0;
     for (k, mode) in a.modes.iter().enumerate() {
@@ -130,7 +130,7 @@ fn high_mode_counts() {
         worst = worst.max((mode.frequency / scale() - exact).abs() / exact);
     }
     assert!(worst < 1e-10, "non-rotating frequencies: {worst:e}");
-    let spin = steady_spin(2, 12.0 * scale());
+    let spin = steady_spin("w3", 12.0 * scale());
     let f30 = m30
         .analyze(&spin, &EigenOptions::default())
         .unwrap()
@@ -157,9 +157,9 @@ fn high_mode_counts() {
 /// 10^4 periods: the example.
 #[test]
 fn jacobi_integral_is_conserved() {
-    let motion = steady_spin(2, 3.0);
-    let (sys, model) = frozen("hdv", [0, 3, 3], motion);
-    let lin = model.linearize(&motion);
+    let motion = steady_spin("w3", 3.0);
+    let (sys, model) = frozen("hdv", [0, 3, 3], &motion);
+    let lin = model.linearize(&motion).unwrap();
     let (dm, dk, dg) = lin.structure_defects();
     assert!(
         dm < 1e-14 && dk < 1e-14 && dg < 1e-14,
@@ -198,10 +198,10 @@ fn jacobi_integral_is_conserved() {
 /// accurate method, stiff or not; stiffness is about the ones that are not.
 #[test]
 fn stiff_method_step_count_is_independent_of_axial_modes() {
-    let motion = steady_spin(2, 2.0);
+    let motion = steady_spin("w3", 2.0);
     let run = |axial: usize, method: Method| -> Result<usize, String> {
-        let (sys, model) = frozen("hdv", [axial, 2, 0], motion);
-        let y0 = at_equilibrium(&sys, &model, motion, &[("u2", 0.1)]);
+        let (sys, model) = frozen("hdv", [axial, 2, 0], &motion);
+        let y0 = at_equilibrium(&sys, &model, &motion, &[("u2", 0.1)]);
         let mut o = SolverOptions::with_method(method);
         o.rtol = 1e-6;
         o.atol = 1e-8;
@@ -230,11 +230,11 @@ fn stiff_method_step_count_is_independent_of_axial_modes() {
 fn at_equilibrium(
     sys: &GenericSystem<Frozen>,
     model: &SteadyModel,
-    motion: MotionState,
+    motion: &SteadyMotion,
     tips: &[(&str, f64)],
 ) -> DVector<f64> {
     let mut y = initial(sys, tips);
-    let q = model.linearize(&motion).equilibrium().unwrap();
+    let q = model.linearize(motion).unwrap().equilibrium().unwrap();
     for k in 0..q.len() {
         y[k] += q[k];
     }
@@ -261,9 +261,9 @@ fn history(
 }
 
 /// The prediction and the run, for one near-critical scene.
-fn check_prediction(name: &str, counts: [usize; 3], motion: MotionState, field: &str) -> Stability {
-    let (sys, model) = frozen(name, counts, motion);
-    let a = model.analyze(&motion, &EigenOptions::default()).unwrap();
+fn check_prediction(name: &str, counts: [usize; 3], motion: &SteadyMotion, field: &str) -> Stability {
+    let (sys, model) = frozen(name, counts, &motion);
+    let a = model.analyze(motion, &EigenOptions::default()).unwrap();
     let y0 = initial(&sys, &[(field, 0.1)]);
     if a.stability.is_bounded() {
         // Bounded: the amplitude stays of the order of the initial one.
@@ -298,26 +298,26 @@ fn check_prediction(name: &str, counts: [usize; 3], motion: MotionState, field: 
 
 #[test]
 fn near_critical_predictions_hold() {
-    let (_, cl) = frozen("cl", [0, 3, 0], MotionState::default());
-    let crit = cl.critical_spin_speed(2, 12.0 * scale()).unwrap().unwrap();
+    let (_, cl) = frozen("cl", [0, 3, 0], &SteadyMotion::default());
+    let crit = cl.critical_spin_speed("w3", 12.0 * scale()).unwrap().unwrap();
     assert!((crit / scale() - cantilever_root(0).powi(2)).abs() < 1e-9);
     assert_eq!(
-        check_prediction("cl", [0, 3, 0], steady_spin(2, 0.98 * crit), "u2"),
+        check_prediction("cl", [0, 3, 0], &steady_spin("w3", 0.98 * crit), "u2"),
         Stability::Stable
     );
     assert_eq!(
-        check_prediction("cl", [0, 3, 0], steady_spin(2, 1.02 * crit), "u2"),
+        check_prediction("cl", [0, 3, 0], &steady_spin("w3", 1.02 * crit), "u2"),
         Stability::Divergence
     );
 
-    let (_, hdv) = frozen("hdv", [0, 4, 0], MotionState::default());
-    let a_cr = hdv.buckling_acceleration(0, 1000.0).unwrap().unwrap();
+    let (_, hdv) = frozen("hdv", [0, 4, 0], &SteadyMotion::default());
+    let a_cr = hdv.buckling_acceleration("v1", 1000.0).unwrap().unwrap();
     assert_eq!(
-        check_prediction("hdv", [0, 4, 0], steady_acceleration(0, 0.98 * a_cr), "u2"),
+        check_prediction("hdv", [0, 4, 0], &steady_acceleration("v1", 0.98 * a_cr), "u2"),
         Stability::Stable
     );
     assert_eq!(
-        check_prediction("hdv", [0, 4, 0], steady_acceleration(0, 1.02 * a_cr), "u2"),
+        check_prediction("hdv", [0, 4, 0], &steady_acceleration("v1", 1.02 * a_cr), "u2"),
         Stability::Divergence
     );
 }
@@ -326,7 +326,7 @@ fn near_critical_predictions_hold() {
 /// bit-identical states with every method.
 #[test]
 fn repeated_solves_are_bit_identical() {
-    let motion = steady_spin(2, 3.0);
+    let motion = steady_spin("w3", 3.0);
     let times: Vec<f64> = (0..=20).map(|k| 0.1 * k as f64).collect();
     for method in [
         Method::Rk4 { step: 0.002 },
@@ -336,8 +336,8 @@ fn repeated_solves_are_bit_identical() {
         Method::Exact,
     ] {
         let bits = || {
-            let (sys, model) = frozen("hdv", [1, 2, 2], motion);
-            let y0 = at_equilibrium(&sys, &model, motion, &[("u2", 0.1), ("u3", 0.05)]);
+            let (sys, model) = frozen("hdv", [1, 2, 2], &motion);
+            let y0 = at_equilibrium(&sys, &model, &motion, &[("u2", 0.1), ("u3", 0.05)]);
             let o = SolverOptions::with_method(method);
             let a = solve(&sys, 0.0, &y0, &times, &o).unwrap();
             let b = solve(&sys, 0.0, &y0, &times, &o).unwrap();
