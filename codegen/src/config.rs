@@ -491,7 +491,7 @@ impl Config {
             info.push(format!(
                 "{}: scene {}\n    kept {} -> state dimension {}{}",
                 k.type_name,
-                s.summary(),
+                s.summary_for(&sys.signals),
                 k.fields
                     .iter()
                     .map(|(f, c)| format!("{f} ({c})"))

@@ -341,7 +341,10 @@ impl<'s> Plan<'s> {
             });
         }
         let field_index = |name: &str| sys.fields.iter().position(|f| f.name == name);
-        let signal_vars: Vec<[String; 2]> = (0..6u8)
+        // Signal positions are `u8` in the term table: no factor can refer
+        // beyond 256 signals.
+        let signal_vars: Vec<[String; 2]> = (0..=u8::MAX)
+            .take(sys.signals.len())
             .map(|k| {
                 [0u8, 1].map(|d| {
                     sanitize(&signal_name(
@@ -355,7 +358,7 @@ impl<'s> Plan<'s> {
             })
             .collect();
         let mut params = Vec::new();
-        for (k, class) in spec.scene.signals.iter().enumerate() {
+        for (k, class) in spec.signal_classes.iter().enumerate() {
             let d = match class {
                 SignalClass::Constant(None) => 0,
                 SignalClass::ConstantRate(None) => 1,
@@ -398,7 +401,7 @@ impl<'s> Plan<'s> {
                 // share their run-time factors.
                 let mut folded: BTreeMap<(Factors, Factors), f64> = BTreeMap::new();
                 for m in &term.motion.terms {
-                    let f = fold_monomial(m, &spec.scene);
+                    let f = fold_monomial(m, &spec.signal_classes);
                     if f.coeff != 0.0 {
                         *folded.entry((f.parameters, f.varying)).or_default() += f.coeff;
                     }
@@ -727,11 +730,17 @@ impl<'s> Plan<'s> {
         if used.is_empty() {
             return (quote!(), groups.iter().map(|_| None).collect(), false);
         }
-        let mut binds = vec![quote!(let motion = self.motion.at(t);)];
+        // The motion's values in a stack array of the model's signal count
+        // (a generated kernel knows it), so reading them never allocates.
+        let ns = usize_lit(self.spec.system.signals.len());
+        let mut binds = vec![quote! {
+            let mut motion = [[0.0f64; 2]; #ns];
+            self.motion.fill(t, &mut motion);
+        }];
         for (s, d) in &used {
             let v = format_ident!("{}", self.signal_vars[*s as usize][*d as usize]);
             let (si, di) = (usize_lit(*s as usize), usize_lit(*d as usize));
-            binds.push(quote!(let #v = motion.values[#si][#di];));
+            binds.push(quote!(let #v = motion[#si][#di];));
         }
         let mut coeffs = Vec::new();
         for g in groups {
@@ -1389,6 +1398,50 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
             format!("\n- `{}`: the {what} of the signal.", p.name)
         })
         .collect();
+    let fwd_args: Vec<Ident> = plan
+        .params
+        .iter()
+        .map(|p| format_ident!("{}", p.name))
+        .collect();
+    let fwd_decls: Vec<TokenStream> = fwd_args.iter().map(|id| quote!(#id: f64)).collect();
+    let from_motion_fn = if plan.baked.is_some() {
+        let d = doc(&format!(
+            "A kernel driven by `motion`, bound by signal name to [`Self::SIGNALS`] \
+             (a signal it does not name is zero){}",
+            if param_docs.is_empty() {
+                ".".to_string()
+            } else {
+                format!(", with this scene's run-time constant signals as in `new`:{param_docs}")
+            }
+        ));
+        quote! {
+            #d
+            ///
+            /// # Errors
+            /// `motion` names a signal the model does not have.
+            pub fn from_motion(
+                motion: &::kanegen_runtime::profile::Motion,
+                #(#fwd_decls),*
+            ) -> ::core::result::Result<Self, ::kanegen_runtime::motion::UnknownSignal> {
+                ::core::result::Result::Ok(Self::new(motion.bind(&Self::SIGNALS)?, #(#fwd_args),*))
+            }
+        }
+    } else {
+        quote! {
+            /// A kernel driven by `motion`, bound by signal name to [`Self::SIGNALS`]
+            /// (a signal it does not name is zero), with the beam's constants as in `new`.
+            ///
+            /// # Errors
+            /// `motion` names a signal the model does not have; as `new`.
+            pub fn from_motion(
+                motion: &::kanegen_runtime::profile::Motion,
+                constants: &[(&str, f64)],
+                #(#fwd_decls),*
+            ) -> ::core::result::Result<Self, ::kanegen_runtime::kernels::KernelError> {
+                Self::new(motion.bind(&Self::SIGNALS)?, constants, #(#fwd_args),*)
+            }
+        }
+    };
     let struct_fields: Vec<TokenStream> = fields
         .iter()
         .map(|(id, ty, text)| {
@@ -1564,6 +1617,8 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
     let n_fields = usize_lit(sys.fields.len());
     let out_names: Vec<&str> = sys.outputs.iter().map(|o| o.name.as_str()).collect();
     let n_out = usize_lit(out_names.len());
+    let sig_names: Vec<&str> = sys.signals.iter().map(String::as_str).collect();
+    let n_sig = usize_lit(sig_names.len());
     let varying: Vec<String> = {
         let mut v = BTreeSet::new();
         for g in &groups {
@@ -1608,7 +1663,7 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
          {}\n\nMotion read at run time: {}.{}{}",
         sys.model,
         spec.scene.name,
-        spec.scene.describe(),
+        spec.scene.describe_for(&sys.signals),
         summary
             .fields
             .iter()
@@ -1729,6 +1784,8 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
             pub const COORDINATES: [(&'static str, usize, usize); #n_fields] = [#(#coords),*];
             /// Output names, in the order `outputs_inplace` writes them.
             pub const OUTPUT_NAMES: [&'static str; #n_out] = [#(#out_names),*];
+            /// The model's motion signals, in the order the motion source fills them.
+            pub const SIGNALS: [&'static str; #n_sig] = [#(#sig_names),*];
             #(#consts)*
 
             #new_fn
@@ -1757,6 +1814,11 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
             pub fn forcing_at(&self, #forc_args: f64) -> #vec_n #forc_body
 
             #system_fns
+        }
+
+        #allow
+        impl #ty<::kanegen_runtime::profile::BoundMotion> {
+            #from_motion_fn
         }
 
         #allow

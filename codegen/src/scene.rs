@@ -3,10 +3,14 @@
 //! generator can leave out every term and degree of freedom the scene does not
 //! need (see [`crate::specialize`]).
 
+use std::collections::BTreeMap;
 use std::fmt;
 
-/// Standard names of the six motion signals, in the order of
-/// [`kanegen_runtime::ir::DerivedSystem::signals`].
+/// The motion signals of the shipped models (`cl`, `hdv`: the frame's
+/// angular velocity `w1 w2 w3` and base velocity `v1 v2 v3`), in their
+/// order. Another description may name and count its signals differently:
+/// look signals up by name in
+/// [`kanegen_runtime::ir::DerivedSystem::signals`], never by position here.
 pub const SIGNAL_NAMES: [&str; 6] = ["w1", "w2", "w3", "v1", "v2", "v3"];
 
 /// What a scene says about one prescribed motion signal.
@@ -81,15 +85,23 @@ impl fmt::Display for SignalClass {
     }
 }
 
-/// A scene: the class of each motion signal, the wanted outputs and the
-/// fields that start nonzero.
+/// A scene: the class of each motion signal (by name), the wanted outputs
+/// and the fields that start nonzero.
+///
+/// Signal names are the model's ([`kanegen_runtime::ir::DerivedSystem::signals`]);
+/// they are checked when the scene is specialized
+/// ([`crate::specialize::specialize`] reports a name the model lacks).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SceneSpec {
     /// Scene name (a Rust identifier fragment, e.g. `spin_up`); names the
     /// generated type together with the model.
     pub name: String,
-    /// Class of each signal, in the order `w1 w2 w3 v1 v2 v3`.
-    pub signals: [SignalClass; 6],
+    /// Class of every signal not named in [`SceneSpec::signals`]
+    /// ([`SignalClass::Zero`] for [`SceneSpec::at_rest`],
+    /// [`SignalClass::TimeVarying`] for [`SceneSpec::full`]).
+    pub default_signal: SignalClass,
+    /// Class of each named signal.
+    pub signals: BTreeMap<String, SignalClass>,
     /// Names of the wanted outputs (e.g. `tip_u2`); empty means all.
     pub outputs: Vec<String>,
     /// Fields whose initial state (coordinates or speeds) may be nonzero.
@@ -103,7 +115,8 @@ impl SceneSpec {
     pub fn full() -> SceneSpec {
         SceneSpec {
             name: "full".into(),
-            signals: [SignalClass::TimeVarying; 6],
+            default_signal: SignalClass::TimeVarying,
+            signals: BTreeMap::new(),
             outputs: Vec::new(),
             initially_nonzero: vec!["*".into()],
         }
@@ -116,28 +129,51 @@ impl SceneSpec {
     pub fn at_rest(name: &str) -> SceneSpec {
         SceneSpec {
             name: name.into(),
-            signals: [SignalClass::Zero; 6],
+            default_signal: SignalClass::Zero,
+            signals: BTreeMap::new(),
             outputs: Vec::new(),
             initially_nonzero: Vec::new(),
         }
     }
 
-    /// Set the class of the signal with standard name `name` (`w1` ... `v3`)
-    /// or index `0..6`.
-    ///
-    /// # Panics
-    /// Panics on an unknown signal name (a typo in a build script).
+    /// Set the class of the model's signal `name` (e.g. `w3`). A name the
+    /// model does not have is reported when the scene is specialized.
     #[must_use]
     pub fn signal(mut self, name: &str, class: SignalClass) -> SceneSpec {
-        let k = SIGNAL_NAMES
-            .iter()
-            .position(|s| *s == name)
-            .or_else(|| name.parse::<usize>().ok().filter(|k| *k < 6))
-            .unwrap_or_else(|| {
-                panic!("unknown motion signal `{name}` (expected w1 w2 w3 v1 v2 v3)")
-            });
-        self.signals[k] = class;
+        self.signals.insert(name.to_string(), class);
         self
+    }
+
+    /// Set the class of every signal not named with [`SceneSpec::signal`].
+    #[must_use]
+    pub fn other_signals(mut self, class: SignalClass) -> SceneSpec {
+        self.default_signal = class;
+        self
+    }
+
+    /// The class of signal `name` under this scene.
+    #[must_use]
+    pub fn class_of(&self, name: &str) -> SignalClass {
+        self.signals
+            .get(name)
+            .copied()
+            .unwrap_or(self.default_signal)
+    }
+
+    /// The classes of a model's signals `signals`, in that order.
+    #[must_use]
+    pub fn classes(&self, signals: &[String]) -> Vec<SignalClass> {
+        signals.iter().map(|s| self.class_of(s)).collect()
+    }
+
+    /// The signals this scene names that are not in `signals`, sorted.
+    #[must_use]
+    pub fn unknown_signals(&self, signals: &[String]) -> Vec<String> {
+        self.signals
+            .keys()
+            .filter(|n| !signals.contains(n))
+            .cloned()
+            .collect()
     }
 
     /// Set the wanted outputs (empty: all).
@@ -170,8 +206,8 @@ impl SceneSpec {
     /// such a scene gives a linear time-invariant system.
     #[must_use]
     pub fn is_constant_motion(&self) -> bool {
-        self.signals
-            .iter()
+        std::iter::once(&self.default_signal)
+            .chain(self.signals.values())
             .all(|c| matches!(c, SignalClass::Zero | SignalClass::Constant(_)))
     }
 
@@ -182,16 +218,44 @@ impl SceneSpec {
         format!("{}: {}", self.name, self.describe())
     }
 
-    /// The signal classes, wanted outputs and initial state, in words.
+    /// [`SceneSpec::summary`] for a model with signals `signals`: see
+    /// [`SceneSpec::describe_for`].
+    #[must_use]
+    pub fn summary_for(&self, signals: &[String]) -> String {
+        format!("{}: {}", self.name, self.describe_for(signals))
+    }
+
+    /// The signal classes, wanted outputs and initial state, in words: the
+    /// named signals that are not zero (sorted by name), and the class of
+    /// the others unless it is zero.
     #[must_use]
     pub fn describe(&self) -> String {
-        let sig: Vec<String> = self
+        let mut sig: Vec<String> = self
             .signals
             .iter()
-            .zip(SIGNAL_NAMES)
-            .filter(|(c, _)| **c != SignalClass::Zero)
-            .map(|(c, n)| format!("{n}: {c}"))
+            .filter(|(_, c)| **c != SignalClass::Zero)
+            .map(|(n, c)| format!("{n}: {c}"))
             .collect();
+        if self.default_signal != SignalClass::Zero {
+            sig.push(format!("other signals: {}", self.default_signal));
+        }
+        self.describe_with(sig)
+    }
+
+    /// [`SceneSpec::describe`] for a model with signals `signals`: every
+    /// signal that is not zero, in the model's order.
+    #[must_use]
+    pub fn describe_for(&self, signals: &[String]) -> String {
+        let sig = signals
+            .iter()
+            .map(|n| (n, self.class_of(n)))
+            .filter(|(_, c)| *c != SignalClass::Zero)
+            .map(|(n, c)| format!("{n}: {c}"))
+            .collect();
+        self.describe_with(sig)
+    }
+
+    fn describe_with(&self, sig: Vec<String>) -> String {
         let sig = if sig.is_empty() {
             "all signals zero".to_string()
         } else {
@@ -259,6 +323,29 @@ mod tests {
             ValueKind::Parameter
         );
         assert!(SceneSpec::full().starts_nonzero("u3"));
+        let names: Vec<String> = SIGNAL_NAMES.iter().map(|s| (*s).to_string()).collect();
+        let s = SceneSpec::at_rest("x")
+            .signal("w3", SignalClass::TimeVarying)
+            .signal("v1", SignalClass::Constant(None));
+        assert_eq!(s.class_of("w3"), SignalClass::TimeVarying);
+        assert_eq!(s.class_of("w1"), SignalClass::Zero);
+        assert_eq!(
+            s.describe_for(&names),
+            "w3: time-varying, v1: constant (run-time parameter); outputs: all; at rest"
+        );
+        assert_eq!(
+            SceneSpec::full().describe(),
+            "other signals: time-varying; outputs: all; initially nonzero: *"
+        );
+        assert!(s.unknown_signals(&names).is_empty());
+        let s = s.signal("omega", SignalClass::Zero);
+        assert_eq!(s.unknown_signals(&names), ["omega"]);
+        assert!(!SceneSpec::full().is_constant_motion());
+        assert!(
+            SceneSpec::full()
+                .other_signals(SignalClass::Constant(None))
+                .is_constant_motion()
+        );
         assert!(seed_scenes()[1].is_constant_motion());
         assert!(!seed_scenes()[2].is_constant_motion());
     }

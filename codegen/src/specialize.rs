@@ -17,7 +17,7 @@
 //!
 //! Everything dropped is listed with the reason, for the audit.
 
-use crate::scene::{SIGNAL_NAMES, SceneSpec, SignalClass, ValueKind};
+use crate::scene::{SceneSpec, SignalClass, ValueKind};
 use kanegen_runtime::ir::{
     DerivedSystem, Domain, Index, Integrand, Kernel, MotionMonomial, MotionPoly, Output, SignalRef,
     Term, WeightPoly,
@@ -62,6 +62,9 @@ pub struct Specialized {
     pub modes: Vec<usize>,
     /// The scene it was specialized for.
     pub scene: SceneSpec,
+    /// The scene's class of each of the model's signals, in the order of
+    /// `system.signals`.
+    pub signal_classes: Vec<SignalClass>,
     /// Everything left out, with reasons.
     pub dropped: Vec<Dropped>,
 }
@@ -82,7 +85,7 @@ impl Specialized {
                 t.motion
                     .terms
                     .iter()
-                    .all(|m| fold_monomial(m, &self.scene).varying.is_empty())
+                    .all(|m| fold_monomial(m, &self.signal_classes).varying.is_empty())
             })
         })
     }
@@ -138,13 +141,30 @@ pub enum SpecializeError {
         /// All fields.
         fields: String,
     },
-    /// The model's signal list is not the six `w1 w2 w3 v1 v2 v3`.
-    #[error("model `{model}` has {found} motion signals, expected 6")]
-    SignalCount {
+    /// A scene classifies a signal the model lacks.
+    #[error(
+        "scene `{scene}` names unknown motion signal `{signal}` (model `{model}` has: {signals})"
+    )]
+    UnknownSignal {
+        /// Scene.
+        scene: String,
         /// Model.
         model: String,
-        /// Number found.
-        found: usize,
+        /// The signal named.
+        signal: String,
+        /// The model's signals.
+        signals: String,
+    },
+    /// A motion factor of the derived system refers to a signal position
+    /// beyond its signal list (a malformed term table).
+    #[error("model `{model}`: a motion factor refers to signal {signal}, but it has {count} signals")]
+    SignalOutOfRange {
+        /// Model.
+        model: String,
+        /// The position.
+        signal: u8,
+        /// Number of signals.
+        count: usize,
     },
 }
 
@@ -159,17 +179,20 @@ pub struct FoldedMonomial {
     pub varying: Vec<(SignalRef, u32)>,
 }
 
-/// Fold the scene's known signal values into a monomial. A monomial with a
-/// zero factor folds to coefficient `0.0`.
+/// Fold the scene's known signal values into a monomial; `classes` are the
+/// scene's classes of the model's signals, in the model's order
+/// ([`SceneSpec::classes`], [`Specialized::signal_classes`]); a signal
+/// beyond them counts as time-varying. A monomial with a zero factor folds
+/// to coefficient `0.0`.
 #[must_use]
-pub fn fold_monomial(m: &MotionMonomial, scene: &SceneSpec) -> FoldedMonomial {
+pub fn fold_monomial(m: &MotionMonomial, classes: &[SignalClass]) -> FoldedMonomial {
     let mut out = FoldedMonomial {
         coeff: m.coeff.to_f64(),
         parameters: Vec::new(),
         varying: Vec::new(),
     };
     for (s, p) in &m.factors {
-        let class = scene.signals[s.signal as usize];
+        let class = class_at(classes, s);
         if class.is_zero(s.derivative) {
             out.coeff = 0.0;
             continue;
@@ -183,13 +206,21 @@ pub fn fold_monomial(m: &MotionMonomial, scene: &SceneSpec) -> FoldedMonomial {
     out
 }
 
-/// Name of a signal reference for code and audits: `w3`, or `dw3` for its rate.
+fn class_at(classes: &[SignalClass], s: &SignalRef) -> SignalClass {
+    classes
+        .get(usize::from(s.signal))
+        .copied()
+        .unwrap_or(SignalClass::TimeVarying)
+}
+
+/// Name of a signal reference for code and audits: `w3`, or `dw3` for its
+/// rate (`signal7` for a position beyond `signals`).
 #[must_use]
 pub fn signal_name(signals: &[String], s: &SignalRef) -> String {
     let base = signals
         .get(s.signal as usize)
         .cloned()
-        .unwrap_or_else(|| SIGNAL_NAMES[s.signal as usize % 6].to_string());
+        .unwrap_or_else(|| format!("signal{}", s.signal));
     match s.derivative {
         0 => base,
         1 => format!("d{base}"),
@@ -327,9 +358,9 @@ pub fn render_term(field: &str, t: &Term, signals: &[String]) -> String {
     s
 }
 
-fn zero_reason(scene: &SceneSpec, signals: &[String], m: &MotionMonomial) -> Option<String> {
+fn zero_reason(classes: &[SignalClass], signals: &[String], m: &MotionMonomial) -> Option<String> {
     for (s, _) in &m.factors {
-        let class = scene.signals[s.signal as usize];
+        let class = class_at(classes, s);
         if class.is_zero(s.derivative) {
             let base = signal_name(
                 signals,
@@ -353,7 +384,8 @@ fn zero_reason(scene: &SceneSpec, signals: &[String], m: &MotionMonomial) -> Opt
 /// `modes` pairs field names with counts; every field must appear.
 ///
 /// # Errors
-/// Unknown or missing fields in `modes`, unknown outputs or fields in the scene.
+/// Unknown or missing fields in `modes`, unknown signals, outputs or fields
+/// in the scene, a motion factor beyond the model's signals.
 pub fn specialize(
     system: &DerivedSystem,
     scene: &SceneSpec,
@@ -361,12 +393,30 @@ pub fn specialize(
 ) -> Result<Specialized, SpecializeError> {
     let field_names: Vec<&str> = system.fields.iter().map(|f| f.name.as_str()).collect();
     let fields_list = field_names.join(", ");
-    if system.signals.len() != 6 {
-        return Err(SpecializeError::SignalCount {
+    if let Some(signal) = scene.unknown_signals(&system.signals).into_iter().next() {
+        return Err(SpecializeError::UnknownSignal {
+            scene: scene.name.clone(),
             model: system.model.clone(),
-            found: system.signals.len(),
+            signal,
+            signals: system.signals.join(", "),
         });
     }
+    let count = system.signals.len();
+    for eq in &system.equations {
+        for t in &eq.terms {
+            for m in &t.motion.terms {
+                if let Some((s, _)) = m.factors.iter().find(|(s, _)| usize::from(s.signal) >= count)
+                {
+                    return Err(SpecializeError::SignalOutOfRange {
+                        model: system.model.clone(),
+                        signal: s.signal,
+                        count,
+                    });
+                }
+            }
+        }
+    }
+    let classes = scene.classes(&system.signals);
     for (f, _) in modes {
         if !field_names.contains(&f.as_str()) {
             return Err(SpecializeError::UnknownField {
@@ -455,7 +505,7 @@ pub fn specialize(
             let mut kept = Vec::new();
             let mut reasons = Vec::new();
             for m in &t.motion.terms {
-                match zero_reason(scene, signals, m) {
+                match zero_reason(&classes, signals, m) {
                     Some(r) => reasons.push((m.clone(), r)),
                     None => kept.push(m.clone()),
                 }
@@ -675,6 +725,7 @@ pub fn specialize(
         },
         modes,
         scene: scene.clone(),
+        signal_classes: classes,
         dropped,
     })
 }
@@ -904,7 +955,10 @@ pub(crate) mod tests {
                 .iter()
                 .map(|s| (*s).to_string())
                 .collect(),
-            signals: SIGNAL_NAMES.iter().map(|s| (*s).to_string()).collect(),
+            signals: crate::scene::SIGNAL_NAMES
+                .iter()
+                .map(|s| (*s).to_string())
+                .collect(),
             fields,
             domain_upper: w(1, 0, &[("L", 1)]),
             equations: vec![
@@ -978,6 +1032,19 @@ pub(crate) mod tests {
         );
         let e = specialize(&sys, &SceneSpec::full().outputs(&["tip_u9"]), &modes()).unwrap_err();
         assert!(e.to_string().contains("unknown output `tip_u9`"), "{e}");
+        let scene = SceneSpec::at_rest("typo").signal("w4", SignalClass::TimeVarying);
+        let e = specialize(&sys, &scene, &modes()).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "scene `typo` names unknown motion signal `w4` (model `planar_cl` has: w1, w2, w3, v1, v2, v3)"
+        );
+        let mut bad = sys.clone();
+        bad.signals.truncate(2);
+        let e = specialize(&bad, &SceneSpec::full(), &modes()).unwrap_err();
+        assert!(
+            matches!(e, SpecializeError::SignalOutOfRange { count: 2, .. }),
+            "{e}"
+        );
     }
 
     #[test]

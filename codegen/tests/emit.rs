@@ -162,3 +162,21 @@ fn error_messages() {
     );
     insta::assert_snapshot!(text);
 }
+
+/// A scene naming a signal the model lacks is a build error that names it
+/// and lists the model's signals (not a panic, not silently ignored).
+#[test]
+fn unknown_scene_signal_is_an_error() {
+    let e = Config::new()
+        .model("cl")
+        .modes3(1, 1, 1)
+        .constants(&BEAM)
+        .scene(SceneSpec::at_rest("typo").signal("w4", SignalClass::TimeVarying))
+        .generate()
+        .expect_err("unknown signal");
+    let text = kanegen::config::report(&e);
+    assert!(
+        text.contains("scene `typo` names unknown motion signal `w4` (model `cl` has: w1, w2, w3, v1, v2, v3)"),
+        "{text}"
+    );
+}
