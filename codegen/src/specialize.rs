@@ -157,7 +157,9 @@ pub enum SpecializeError {
     },
     /// A motion factor of the derived system refers to a signal position
     /// beyond its signal list (a malformed term table).
-    #[error("model `{model}`: a motion factor refers to signal {signal}, but it has {count} signals")]
+    #[error(
+        "model `{model}`: a motion factor refers to signal {signal}, but it has {count} signals"
+    )]
     SignalOutOfRange {
         /// Model.
         model: String,
@@ -405,7 +407,10 @@ pub fn specialize(
     for eq in &system.equations {
         for t in &eq.terms {
             for m in &t.motion.terms {
-                if let Some((s, _)) = m.factors.iter().find(|(s, _)| usize::from(s.signal) >= count)
+                if let Some((s, _)) = m
+                    .factors
+                    .iter()
+                    .find(|(s, _)| usize::from(s.signal) >= count)
                 {
                     return Err(SpecializeError::SignalOutOfRange {
                         model: system.model.clone(),

@@ -176,7 +176,9 @@ fn unknown_scene_signal_is_an_error() {
         .expect_err("unknown signal");
     let text = kanegen::config::report(&e);
     assert!(
-        text.contains("scene `typo` names unknown motion signal `w4` (model `cl` has: w1, w2, w3, v1, v2, v3)"),
+        text.contains(
+            "scene `typo` names unknown motion signal `w4` (model `cl` has: w1, w2, w3, v1, v2, v3)"
+        ),
         "{text}"
     );
 }

@@ -19,6 +19,7 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
+use kanegen_runtime::frequencies::SteadyMotion;
 use kanegen_runtime::frequencies::{
     EigenOptions, Frozen, Linearized, SteadyModel, characteristic_frequency, steady_acceleration,
     steady_spin,
@@ -27,7 +28,6 @@ use kanegen_runtime::generic::{GenericSystem, Parameters};
 use kanegen_runtime::integrate::{Method, SolveError, SolverOptions, StepStatus, Stepper, solve};
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::modes::cantilever_root;
-use kanegen_runtime::frequencies::SteadyMotion;
 use kanegen_runtime::system::FirstOrderSystem;
 use nalgebra::{DMatrix, DVector};
 
@@ -71,7 +71,8 @@ fn frozen(
     motion: &SteadyMotion,
 ) -> (GenericSystem<Frozen>, SteadyModel) {
     let p = params(system, counts);
-    let sys = GenericSystem::new(system, &p, motion.bind(&system.signals).expect("signals")).expect("assembly");
+    let sys = GenericSystem::new(system, &p, motion.bind(&system.signals).expect("signals"))
+        .expect("assembly");
     let model = SteadyModel::from_system(&sys, p.constants.clone()).expect("model");
     (sys, model)
 }
@@ -152,7 +153,7 @@ fn high_modes() {
         let t0 = Instant::now();
         let m = SteadyModel::new(&hdv, &params(&hdv, [0, 0, n])).expect("model");
         let wall = t0.elapsed().as_secs_f64();
-        let lin = m.linearize(&&SteadyMotion::default()).unwrap();
+        let lin = m.linearize(&SteadyMotion::default()).unwrap();
         let defect = (&lin.mass / 12.0 - DMatrix::identity(n, n)).amax();
         let a = m
             .analyze(&SteadyMotion::default(), &EigenOptions::default())

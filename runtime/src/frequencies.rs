@@ -689,10 +689,7 @@ impl SteadyModel {
     /// # Errors
     /// The symmetric eigenvalue iteration failed (non-finite matrices), or
     /// `motion` names an unknown signal.
-    pub fn stiffness_eigenvalues(
-        &self,
-        motion: &SteadyMotion,
-    ) -> Result<Vec<f64>, FrequencyError> {
+    pub fn stiffness_eigenvalues(&self, motion: &SteadyMotion) -> Result<Vec<f64>, FrequencyError> {
         let k = symmetric_part(&self.assemble(Slot::Stiffness, &self.values(motion)?));
         let kt = symmetric_part(&self.reduce(&k));
         let eig = symmetric_eigen(kt)?;
@@ -1041,12 +1038,7 @@ impl SteadyModel {
     }
 }
 
-fn assemble_terms(
-    terms: &[PlacedTerm],
-    n: usize,
-    slot: Slot,
-    values: &[[f64; 2]],
-) -> DMatrix<f64> {
+fn assemble_terms(terms: &[PlacedTerm], n: usize, slot: Slot, values: &[[f64; 2]]) -> DMatrix<f64> {
     let cols = if slot == Slot::Forcing { 1 } else { n };
     let mut out = DMatrix::zeros(n, cols);
     for t in terms.iter().filter(|t| t.slot == slot) {

@@ -104,8 +104,12 @@ pub struct DerivedSystem {
     /// Names of the model's constants (beam properties, hub offset, ...), in
     /// declaration order. Values are supplied when kernels are evaluated.
     pub constants: Vec<String>,
-    /// The prescribed motion signals, in the order `w1 w2 w3 v1 v2 v3` of the
-    /// description's frame declaration (their names may differ).
+    /// The names of the prescribed motion signals, in the order the
+    /// description declares them; [`SignalRef::signal`] indexes this list
+    /// and a [`crate::motion::MotionSource`] fills values in this order.
+    /// The shipped models have six, the frame's angular velocity and base
+    /// velocity components `w1 w2 w3 v1 v2 v3`; other descriptions may name
+    /// and count them differently.
     pub signals: Vec<String>,
     /// The deformation fields that carry generalized coordinates, in
     /// declaration order; the full coordinate vector concatenates them.
@@ -205,7 +209,7 @@ pub struct Term {
 /// A prescribed motion signal or one of its time derivatives.
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct SignalRef {
-    /// Position in [`DerivedSystem::signals`] (0..6).
+    /// Position in [`DerivedSystem::signals`].
     pub signal: u8,
     /// Time-derivative order (0 = the signal, 1 = its rate).
     pub derivative: u8,

@@ -2,7 +2,8 @@
 //!
 //! - [`ir`]: the derived system (term table), the contract with the generator;
 //! - [`system`]: the traits that generated kernels and the generic path implement;
-//! - [`motion`]: the prescribed motion signals as the systems see them.
+//! - [`motion`]: the prescribed motion signals as the systems see them;
+//! - [`profile`]: motion profiles, and [`profile::Motion`], a motion by signal name.
 
 pub mod assemble;
 pub mod csv;

@@ -48,7 +48,11 @@ pub struct UnknownSignal {
 
 impl fmt::Display for UnknownSignal {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "unknown motion signal `{}` (the model's signals: ", self.signal)?;
+        write!(
+            f,
+            "unknown motion signal `{}` (the model's signals: ",
+            self.signal
+        )?;
         if self.signals.is_empty() {
             write!(f, "none)")
         } else {

@@ -7,6 +7,7 @@
 
 use std::collections::BTreeMap;
 
+use kanegen_runtime::frequencies::SteadyMotion;
 use kanegen_runtime::frequencies::{
     EigenMethod, EigenOptions, Stability, SteadyModel, characteristic_frequency,
     steady_acceleration, steady_spin,
@@ -14,7 +15,6 @@ use kanegen_runtime::frequencies::{
 use kanegen_runtime::generic::Parameters;
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::modes::cantilever_root;
-use kanegen_runtime::frequencies::SteadyMotion;
 use nalgebra::Complex;
 
 /// Flapwise (out of the plane of rotation) first-mode dimensionless
@@ -292,7 +292,10 @@ fn hdv_buckles_under_axial_acceleration() {
             near.modes[0].frequency
         );
         let beyond = m
-            .analyze(&steady_acceleration("v1", 1.01 * a), &EigenOptions::default())
+            .analyze(
+                &steady_acceleration("v1", 1.01 * a),
+                &EigenOptions::default(),
+            )
             .unwrap();
         assert_eq!(beyond.stability, Stability::Divergence);
         // Pulling (negative dv1: tension) stiffens.
@@ -354,7 +357,10 @@ fn hub_model_adds_the_hub_stiffening() {
         let k_hub = hub.linearize(&steady_spin("w3", w)).unwrap().stiffness;
         let mut expect = plain.linearize(&steady_spin("w3", w)).unwrap().stiffness;
         if name == "hdv" {
-            let kg = plain.linearize(&steady_acceleration("v1", -1.0)).unwrap().stiffness
+            let kg = plain
+                .linearize(&steady_acceleration("v1", -1.0))
+                .unwrap()
+                .stiffness
                 - plain.linearize(&SteadyMotion::default()).unwrap().stiffness;
             expect += kg * (w * w * r);
         }
@@ -405,7 +411,8 @@ fn steady_motions_by_signal_name() {
         m.buckling_acceleration("dv1", 1.0).unwrap_err(),
     ] {
         assert!(
-            e.to_string().contains("(the model's signals: w1, w2, w3, v1, v2, v3)"),
+            e.to_string()
+                .contains("(the model's signals: w1, w2, w3, v1, v2, v3)"),
             "{e}"
         );
     }

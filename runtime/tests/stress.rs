@@ -13,6 +13,7 @@
 
 use std::collections::BTreeMap;
 
+use kanegen_runtime::frequencies::SteadyMotion;
 use kanegen_runtime::frequencies::{
     EigenOptions, Frozen, Linearized, Stability, SteadyModel, characteristic_frequency,
     steady_acceleration, steady_spin,
@@ -21,7 +22,6 @@ use kanegen_runtime::generic::{GenericSystem, Parameters};
 use kanegen_runtime::integrate::{Method, SolverOptions, StepStatus, Stepper, solve};
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::modes::cantilever_root;
-use kanegen_runtime::frequencies::SteadyMotion;
 use kanegen_runtime::system::FirstOrderSystem;
 use nalgebra::DVector;
 
@@ -117,7 +117,7 @@ fn high_mode_counts() {
     let d = kanegen::derive_model("hdv").unwrap().system;
     let m40 = SteadyModel::new(&d, &params(&d, [0, 0, 40])).unwrap();
     let m30 = SteadyModel::new(&d, &params(&d, [0, 0, 30])).unwrap();
-    let lin = m40.linearize(&&SteadyMotion::default()).unwrap();
+    let lin = m40.linearize(&SteadyMotion::default()).unwrap();
     let rho_l = 12.0;
     let defect = (&lin.mass / rho_l - nalgebra::DMatrix::identity(40, 40)).amax();
     assert!(defect < 1e-10, "mass defect {defect:e}");
@@ -261,8 +261,13 @@ fn history(
 }
 
 /// The prediction and the run, for one near-critical scene.
-fn check_prediction(name: &str, counts: [usize; 3], motion: &SteadyMotion, field: &str) -> Stability {
-    let (sys, model) = frozen(name, counts, &motion);
+fn check_prediction(
+    name: &str,
+    counts: [usize; 3],
+    motion: &SteadyMotion,
+    field: &str,
+) -> Stability {
+    let (sys, model) = frozen(name, counts, motion);
     let a = model.analyze(motion, &EigenOptions::default()).unwrap();
     let y0 = initial(&sys, &[(field, 0.1)]);
     if a.stability.is_bounded() {
@@ -299,7 +304,10 @@ fn check_prediction(name: &str, counts: [usize; 3], motion: &SteadyMotion, field
 #[test]
 fn near_critical_predictions_hold() {
     let (_, cl) = frozen("cl", [0, 3, 0], &SteadyMotion::default());
-    let crit = cl.critical_spin_speed("w3", 12.0 * scale()).unwrap().unwrap();
+    let crit = cl
+        .critical_spin_speed("w3", 12.0 * scale())
+        .unwrap()
+        .unwrap();
     assert!((crit / scale() - cantilever_root(0).powi(2)).abs() < 1e-9);
     assert_eq!(
         check_prediction("cl", [0, 3, 0], &steady_spin("w3", 0.98 * crit), "u2"),
@@ -313,11 +321,21 @@ fn near_critical_predictions_hold() {
     let (_, hdv) = frozen("hdv", [0, 4, 0], &SteadyMotion::default());
     let a_cr = hdv.buckling_acceleration("v1", 1000.0).unwrap().unwrap();
     assert_eq!(
-        check_prediction("hdv", [0, 4, 0], &steady_acceleration("v1", 0.98 * a_cr), "u2"),
+        check_prediction(
+            "hdv",
+            [0, 4, 0],
+            &steady_acceleration("v1", 0.98 * a_cr),
+            "u2"
+        ),
         Stability::Stable
     );
     assert_eq!(
-        check_prediction("hdv", [0, 4, 0], &steady_acceleration("v1", 1.02 * a_cr), "u2"),
+        check_prediction(
+            "hdv",
+            [0, 4, 0],
+            &steady_acceleration("v1", 1.02 * a_cr),
+            "u2"
+        ),
         Stability::Divergence
     );
 }

@@ -6,7 +6,6 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use kanegen_runtime::ir::DerivedSystem;
-use kanegen_runtime::motion::MotionState;
 use kanegen_runtime::system::FirstOrderSystem;
 use kanegen_tests::harness::{self, Rng, generic, modes3};
 use kanegen_tests::{
@@ -16,7 +15,7 @@ use nalgebra::{Dim, OVector, U1};
 use std::hint::black_box;
 use std::time::Duration;
 
-type Motion = fn(f64) -> MotionState;
+type Motion = kanegen_tests::harness::MotionFn;
 
 fn derived(model: &str) -> DerivedSystem {
     kanegen::derive_model(model).expect("derive").system
@@ -101,13 +100,11 @@ macro_rules! generated_vs_generic {
 
 /// Every signal moving, cheaply (no trigonometry), so that the benches of the
 /// unspecialized kernels time the kernels rather than the motion.
-fn everything(t: f64) -> MotionState {
-    let mut m = MotionState::default();
-    for (k, v) in m.values.iter_mut().enumerate() {
+fn everything(t: f64, m: &mut [[f64; 2]]) {
+    for (k, v) in m.iter_mut().enumerate() {
         let (a, b) = (0.5 + 0.3 * k as f64, 0.1 + 0.05 * k as f64);
         *v = [a + b * t, b];
     }
-    m
 }
 
 fn generated_versus_generic(c: &mut Criterion) {

@@ -59,7 +59,8 @@ pub mod hdv_bench_8_10_10 {
 pub mod harness {
     use kanegen_runtime::generic::{GenericSystem, Parameters};
     use kanegen_runtime::ir::DerivedSystem;
-    use kanegen_runtime::motion::{MotionSource, MotionState};
+    use kanegen_runtime::motion::MotionSource;
+    use kanegen_runtime::profile::BoundMotion;
     use kanegen_runtime::system::FirstOrderSystem;
     use nalgebra::{DVector, DefaultAllocator, OVector, allocator::Allocator};
 
@@ -87,16 +88,28 @@ pub mod harness {
         }
     }
 
-    fn state(pairs: &[(usize, f64, f64)]) -> MotionState {
-        let mut m = MotionState::default();
-        for &(k, v, r) in pairs {
-            m.values[k] = [v, r];
-        }
-        m
+    /// The motion signals of the shipped models, in their order, as the
+    /// generated kernels state them (`SIGNALS`).
+    pub const SIGNALS: [&str; 6] = crate::cl::ClFull::<BoundMotion>::SIGNALS;
+
+    /// A motion as a plain function: fills `[value, rate]` per signal, in
+    /// the order of [`SIGNALS`].
+    pub type MotionFn = fn(f64, &mut [[f64; 2]]);
+
+    /// Set signal `name` of the shipped models' signal vector `m`.
+    ///
+    /// # Panics
+    /// If `name` is not one of [`SIGNALS`].
+    pub fn set(m: &mut [[f64; 2]], name: &str, value_rate: [f64; 2]) {
+        let k = SIGNALS
+            .iter()
+            .position(|s| *s == name)
+            .unwrap_or_else(|| panic!("unknown signal {name}"));
+        m[k] = value_rate;
     }
 
     /// Spin-up about a3 (seed scene 1) with `Ws = 6 rad/s`, `Ts = 15 s`.
-    pub fn spin_up(t: f64) -> MotionState {
+    pub fn spin_up(t: f64, m: &mut [[f64; 2]]) {
         let (ws, ts) = (6.0, 15.0);
         let tau = std::f64::consts::TAU;
         let (w, dw) = if t <= ts {
@@ -107,37 +120,35 @@ pub mod harness {
         } else {
             (ws, 0.0)
         };
-        state(&[(2, w, dw)])
+        set(m, "w3", [w, dw]);
     }
 
     /// Axial rotation `w1 = 3` (seed scene 2).
-    pub fn axial_rotation(_t: f64) -> MotionState {
-        state(&[(0, 3.0, 0.0)])
+    pub fn axial_rotation(_t: f64, m: &mut [[f64; 2]]) {
+        set(m, "w1", [3.0, 0.0]);
     }
 
     /// Constant axial acceleration `dv1 = 25` (seed scene 3).
-    pub fn axial_acceleration(t: f64) -> MotionState {
-        state(&[(3, 25.0 * t, 25.0)])
+    pub fn axial_acceleration(t: f64, m: &mut [[f64; 2]]) {
+        set(m, "v1", [25.0 * t, 25.0]);
     }
 
     /// Lateral harmonic translation `v2 = 10 (1 - cos t)` (seed scene 4).
-    pub fn lateral_translation(t: f64) -> MotionState {
-        state(&[(4, 10.0 * (1.0 - t.cos()), 10.0 * t.sin())])
+    pub fn lateral_translation(t: f64, m: &mut [[f64; 2]]) {
+        set(m, "v2", [10.0 * (1.0 - t.cos()), 10.0 * t.sin()]);
     }
 
     /// Axial harmonic translation `v1 = 10 (1 - cos t)` (seed scene 5).
-    pub fn axial_translation(t: f64) -> MotionState {
-        state(&[(3, 10.0 * (1.0 - t.cos()), 10.0 * t.sin())])
+    pub fn axial_translation(t: f64, m: &mut [[f64; 2]]) {
+        set(m, "v1", [10.0 * (1.0 - t.cos()), 10.0 * t.sin()]);
     }
 
     /// Every signal moving (for the unspecialized kernels).
-    pub fn everything(t: f64) -> MotionState {
-        let mut m = MotionState::default();
-        for k in 0..6 {
+    pub fn everything(t: f64, m: &mut [[f64; 2]]) {
+        for (k, v) in m.iter_mut().enumerate() {
             let (a, b, c) = (0.5 + 0.3 * k as f64, 0.7 + 0.2 * k as f64, 0.1 * k as f64);
-            m.values[k] = [a * (b * t + c).sin(), a * b * (b * t + c).cos()];
+            *v = [a * (b * t + c).sin(), a * b * (b * t + c).cos()];
         }
-        m
     }
 
     /// The motion of a seed scene by name.
@@ -145,7 +156,7 @@ pub mod harness {
     /// # Panics
     /// On an unknown scene name.
     #[must_use]
-    pub fn scene_motion(name: &str) -> fn(f64) -> MotionState {
+    pub fn scene_motion(name: &str) -> MotionFn {
         match name {
             "full" => everything,
             "spin_up" => spin_up,

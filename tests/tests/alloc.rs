@@ -3,7 +3,6 @@
 //! (construction may allocate: kernels with run-time beam properties assemble
 //! their matrices there).
 
-use kanegen_runtime::motion::MotionState;
 use kanegen_runtime::system::{FirstOrderSystem, Outputs};
 use kanegen_tests::harness::{self, BEAM};
 use kanegen_tests::{cl_params, cl_runtime, hdv};
@@ -15,7 +14,7 @@ fn count<F: FnMut()>(f: F) -> u64 {
     allocation_counter::measure(f).count_total
 }
 
-type Motion = fn(f64) -> MotionState;
+type Motion = kanegen_tests::harness::MotionFn;
 
 #[test]
 fn generated_kernels_do_not_allocate() {

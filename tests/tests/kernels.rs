@@ -4,7 +4,7 @@
 
 use kanegen_runtime::generic::GenericSystem;
 use kanegen_runtime::ir::DerivedSystem;
-use kanegen_runtime::motion::{MotionSource, MotionState};
+use kanegen_runtime::motion::MotionSource;
 use kanegen_runtime::system::{FirstOrderSystem, Outputs};
 use kanegen_tests::harness::{self, Rng, generic, modes3, rel, state_map};
 use kanegen_tests::{cl, cl_params, cl_runtime, hdv, hdv_params, hdv_runtime};
@@ -340,10 +340,8 @@ check_kernel!(
     false
 );
 
-fn rotation_2_5(_t: f64) -> MotionState {
-    let mut m = MotionState::default();
-    m.values[0] = [2.5, 0.0];
-    m
+fn rotation_2_5(_t: f64, m: &mut [[f64; 2]]) {
+    harness::set(m, "w1", [2.5, 0.0]);
 }
 check_kernel!(
     cl_runtime_axial_rotation,
@@ -364,15 +362,12 @@ check_kernel!(
 
 // Run-time constant signals (beam baked).
 const M222: [usize; 3] = [2, 2, 2];
-fn acceleration_7(t: f64) -> MotionState {
-    let mut m = MotionState::default();
-    m.values[3] = [7.0 * t, 7.0];
-    m
+fn acceleration_7(t: f64, m: &mut [[f64; 2]]) {
+    harness::set(m, "v1", [7.0 * t, 7.0]);
 }
-fn spin_up_with_v1(t: f64) -> MotionState {
-    let mut m = spin_up(t);
-    m.values[3] = [4.0, 0.0];
-    m
+fn spin_up_with_v1(t: f64, m: &mut [[f64; 2]]) {
+    spin_up(t, m);
+    harness::set(m, "v1", [4.0, 0.0]);
 }
 check_kernel!(
     cl_params_axial_rotation,
@@ -431,7 +426,7 @@ fn time_invariant_system_matrix() {
     let mut rng = Rng(7);
     let y = nalgebra::SVector::<
         f64,
-        { hdv::HdvAxialAcceleration::<fn(f64) -> MotionState>::STATE_DIM },
+        { hdv::HdvAxialAcceleration::<harness::MotionFn>::STATE_DIM },
     >::from_fn(|_, _| rng.uniform());
     let mut dy = y;
     k.rhs_inplace(3.0, &y, &mut dy);
@@ -441,4 +436,53 @@ fn time_invariant_system_matrix() {
     let y = nalgebra::SVector::<f64, 8>::from_fn(|i, _| (i as f64).sin());
     k.rhs_inplace(0.0, &y, &mut dy);
     assert!((k.system_matrix() * y + k.system_offset() - dy).norm() <= 1e-12 * dy.norm());
+}
+
+/// Kernels built from a motion by signal name (`from_motion`) agree with the
+/// same motion given as a function, and reject a signal the model lacks.
+#[test]
+fn kernels_from_a_motion_by_name() {
+    use kanegen_runtime::profile::{Motion, Profile};
+    assert_eq!(hdv::HdvFull::<harness::MotionFn>::SIGNALS, harness::SIGNALS);
+    assert_eq!(
+        derived("hdv").signals,
+        hdv::HdvSpinUp::<harness::MotionFn>::SIGNALS
+    );
+    let spin = Motion::at_rest().with("w3", Profile::spin_up(6.0, 15.0));
+    let by_name = hdv::HdvSpinUp::from_motion(&spin).unwrap();
+    let by_fn = hdv::HdvSpinUp::new(spin_up as harness::MotionFn);
+    let with_v1 = spin.clone().with("v1", Profile::constant(4.0));
+    let params_by_name = cl_params::ClSpinUpTip::from_motion(&with_v1, 4.0).unwrap();
+    let params_by_fn = cl_params::ClSpinUpTip::new(spin_up_with_v1 as harness::MotionFn, 4.0);
+    let runtime_by_name = cl_runtime::ClFull::from_motion(&with_v1, beam()).unwrap();
+    let runtime_by_fn =
+        cl_runtime::ClFull::new(spin_up_with_v1 as harness::MotionFn, beam()).unwrap();
+    let mut rng = Rng(11);
+    for t in [0.0, 2.5, 7.5, 14.0, 20.0] {
+        let y = nalgebra::SVector::<f64, 10>::from_fn(|_, _| 1e-2 * rng.uniform());
+        let (mut a, mut b) = (y, y);
+        by_name.rhs_inplace(t, &y, &mut a);
+        by_fn.rhs_inplace(t, &y, &mut b);
+        assert!(rel(a.as_slice(), b.as_slice(), 1e-300) <= TOL, "t = {t}");
+        let y = nalgebra::SVector::<f64, 8>::from_fn(|_, _| 1e-2 * rng.uniform());
+        let (mut a, mut b) = (y, y);
+        params_by_name.rhs_inplace(t, &y, &mut a);
+        params_by_fn.rhs_inplace(t, &y, &mut b);
+        assert!(rel(a.as_slice(), b.as_slice(), 1e-300) <= TOL, "t = {t}");
+        let y = nalgebra::SVector::<f64, 10>::from_fn(|_, _| 1e-2 * rng.uniform());
+        let (mut a, mut b) = (y, y);
+        runtime_by_name.rhs_inplace(t, &y, &mut a);
+        runtime_by_fn.rhs_inplace(t, &y, &mut b);
+        assert!(rel(a.as_slice(), b.as_slice(), 1e-300) <= TOL, "t = {t}");
+    }
+    let typo = Motion::at_rest().with("w4", Profile::constant(1.0));
+    let e = hdv::HdvSpinUp::from_motion(&typo).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "unknown motion signal `w4` (the model's signals: w1, w2, w3, v1, v2, v3)"
+    );
+    assert!(matches!(
+        cl_runtime::ClFull::from_motion(&typo, beam()),
+        Err(kanegen_runtime::kernels::KernelError::UnknownSignal(_))
+    ));
 }

@@ -3,7 +3,7 @@
 //! integration (fixed-step RK4, 1 s, from the scene's initial condition),
 //! and the specialization removed what the paper's scenes do not need.
 
-use kanegen_runtime::motion::{MotionSource, MotionState};
+use kanegen_runtime::motion::MotionSource;
 use kanegen_runtime::system::{FirstOrderSystem, Outputs};
 use kanegen_tests::harness::{self, rk4, state_map};
 use kanegen_tests::{cl, hdv};
@@ -100,7 +100,7 @@ where
 
 const TOL: f64 = 1e-10;
 
-type Motion = fn(f64) -> MotionState;
+type Motion = kanegen_tests::harness::MotionFn;
 
 fn fields<M: MotionSource>(c: &[(&'static str, usize, usize)]) -> Vec<&'static str> {
     let _ = std::marker::PhantomData::<M>;

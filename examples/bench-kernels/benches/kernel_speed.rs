@@ -156,7 +156,9 @@ fn motion(c: &mut Criterion) {
     c.bench_function("motion/spin_up", |b| {
         b.iter(|| {
             t = (t + 1e-3) % 20.0;
-            black_box(spin_up(black_box(t)))
+            let mut m = [[0.0; 2]; 6];
+            spin_up(black_box(t), &mut m);
+            black_box(m)
         });
     });
 }

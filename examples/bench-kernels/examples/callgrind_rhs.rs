@@ -7,13 +7,10 @@
 //! the difference of the totals divided by the difference of the counts is
 //! the cost of one call without setup. See docs/benchmarks.md.
 
-use kanegen_bench_kernels::{rhs_multiply_adds, spin_up};
-use kanegen_runtime::motion::MotionState;
+use kanegen_bench_kernels::{Motion, rhs_multiply_adds, spin_up};
 use kanegen_runtime::nalgebra::SVector;
 use kanegen_runtime::system::FirstOrderSystem;
 use std::hint::black_box;
-
-type Motion = fn(f64) -> MotionState;
 
 fn run<const N: usize, S>(sys: &S, calls: usize) -> f64
 where
@@ -52,7 +49,11 @@ fn main() {
     let calls: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(10_000);
     let r = match which.as_str() {
         "motion" => (0..calls)
-            .map(|k| spin_up(black_box(k as f64 * 1e-3)).values[2][0])
+            .map(|k| {
+                let mut m = [[0.0; 2]; 6];
+                spin_up(black_box(k as f64 * 1e-3), &mut m);
+                m[2][0]
+            })
             .sum(),
         "hdv_3" => kernel!(hdv_3, HdvSpinUp, calls),
         "hdv_5" => kernel!(hdv_5, HdvSpinUp, calls),

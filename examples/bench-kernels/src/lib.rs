@@ -6,7 +6,6 @@
 
 use kanegen_runtime::generic::{GenericSystem, Parameters};
 use kanegen_runtime::ir::DerivedSystem;
-use kanegen_runtime::motion::MotionState;
 
 /// Model `cl`, 1 modes in every field.
 pub mod cl_1 {
@@ -157,9 +156,9 @@ pub const BEAM: [(&str, f64); 5] = [
     ("EIyy", 1.4e4),
 ];
 
-/// The seed spin-up about a3, `Ws = 6 rad/s`, `Ts = 15 s`.
-#[must_use]
-pub fn spin_up(t: f64) -> MotionState {
+/// The seed spin-up about a3, `Ws = 6 rad/s`, `Ts = 15 s`, written into the
+/// motion values `m` (`w3` of the shipped models).
+pub fn spin_up(t: f64, m: &mut [[f64; 2]]) {
     let (ws, ts) = (6.0, 15.0);
     let tau = std::f64::consts::TAU;
     let (w, dw) = if t <= ts {
@@ -170,13 +169,12 @@ pub fn spin_up(t: f64) -> MotionState {
     } else {
         (ws, 0.0)
     };
-    let mut m = MotionState::default();
-    m.values[2] = [w, dw];
-    m
+    // w3 in the shipped models' signal order (`SIGNALS`: w1 w2 w3 v1 v2 v3).
+    m[2] = [w, dw];
 }
 
 /// The motion type of the benches.
-pub type Motion = fn(f64) -> MotionState;
+pub type Motion = fn(f64, &mut [[f64; 2]]);
 
 /// The generic (dynamic-size) system of `system` with `n` modes in every
 /// field, driven by `motion`.

@@ -3,9 +3,8 @@
 //! Prints the tip's in-plane deflection once a second and its peak.
 
 use kanegen_runtime::integrate::{Method, SolverOptions, solve};
-use kanegen_runtime::motion::{MotionSource, MotionState};
 use kanegen_runtime::nalgebra::SVector;
-use kanegen_runtime::profile::Profile;
+use kanegen_runtime::profile::{BoundMotion, Motion, Profile};
 use kanegen_runtime::system::Outputs;
 
 mod kernels {
@@ -13,25 +12,17 @@ mod kernels {
 }
 use kernels::BladeSpinUp;
 
-/// The spin-up about a3; the other five signals are zero.
-#[derive(Clone, Copy)]
-struct SpinUp(f64, f64);
-
-impl MotionSource for SpinUp {
-    fn at(&self, t: f64) -> MotionState {
-        let p = Profile::SpinUp {
-            final_value: self.0,
-            ramp_time: self.1,
-        };
-        let mut m = MotionState::default();
-        m.values[2] = [p.value(t), p.rate(t)];
-        m
-    }
-}
-
 fn main() {
-    let blade = BladeSpinUp::new(SpinUp(6.0, 15.0));
-    let y0 = SVector::<f64, { BladeSpinUp::<SpinUp>::STATE_DIM }>::zeros();
+    // The spin-up about a3, by signal name; the other signals are zero.
+    let motion = Motion::at_rest().with("w3", Profile::spin_up(6.0, 15.0));
+    let blade = match BladeSpinUp::from_motion(&motion) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(1);
+        }
+    };
+    let y0 = SVector::<f64, { BladeSpinUp::<BoundMotion>::STATE_DIM }>::zeros();
     let times: Vec<f64> = (0..=300).map(|k| 0.1 * f64::from(k)).collect();
     // The axial mode is stiff (~760 rad/s): use the L-stable SDIRK method.
     let options = SolverOptions::with_method(Method::Sdirk4);
