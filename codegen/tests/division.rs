@@ -8,7 +8,6 @@ use kanegen::sym::{Atom, Expr, Q};
 use kanegen_runtime::assemble::{AssembleError, KernelContext};
 use kanegen_runtime::frequencies::{Frozen, SteadyModel, steady_spin};
 use kanegen_runtime::generic::{GenericSystem, Parameters};
-use kanegen_runtime::motion::MotionState;
 use kanegen_runtime::nalgebra::DMatrix;
 use std::collections::BTreeMap;
 
@@ -136,12 +135,10 @@ fn params(extra: &[(&str, f64)]) -> Parameters {
 }
 
 /// Every signal and rate nonzero, so every term contributes.
-fn busy_motion() -> MotionState {
-    let mut m = MotionState::default();
-    for (k, v) in m.values.iter_mut().enumerate() {
-        *v = [0.3 + 0.11 * k as f64, -0.2 + 0.07 * k as f64];
-    }
-    m
+fn busy_motion() -> Vec<[f64; 2]> {
+    (0..6)
+        .map(|k| [0.3 + 0.11 * k as f64, -0.2 + 0.07 * k as f64])
+        .collect()
 }
 
 fn assert_close(what: &str, a: &DMatrix<f64>, b: &DMatrix<f64>) {
@@ -193,7 +190,7 @@ fn x_over_l_evaluates_like_a_reciprocal_constant() {
     let u = GenericSystem::new(&uniform, &p_div, Frozen(busy_motion())).unwrap();
     assert!((a.mass_matrix() - u.mass_matrix()).amax() > 1e-3 * u.mass_matrix().amax());
 
-    let spin = steady_spin(2, 1.7);
+    let spin = steady_spin("w3", 1.7);
     let opts = Default::default();
     let fa = SteadyModel::new(&with_division, &p_div)
         .unwrap()

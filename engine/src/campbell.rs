@@ -14,11 +14,10 @@ use std::io::Write;
 use std::path::Path;
 
 use kanegen_runtime::frequencies::{
-    Analysis, EigenOptions, SteadyModel, characteristic_frequency, steady_spin,
+    Analysis, EigenOptions, SteadyModel, SteadyMotion, characteristic_frequency, steady_spin,
 };
 use kanegen_runtime::generic::Parameters;
 use kanegen_runtime::ir::DerivedSystem;
-use kanegen_runtime::motion::MotionState;
 
 use crate::Error;
 
@@ -315,12 +314,14 @@ pub fn compute(args: &Request) -> Result<Computed, Error> {
             a
         }
     });
-    let motion = |w: f64| -> MotionState {
-        let mut m = steady_spin(axis, w);
-        if let Some(a) = accel {
-            m.values[3][1] = a;
+    // The shipped frame's names: spin about `w1`..`w3`, axial speed `v1`.
+    let spin = ["w1", "w2", "w3"][axis];
+    let motion = |w: f64| -> SteadyMotion {
+        let m = steady_spin(spin, w);
+        match accel {
+            Some(a) => m.with_rate("v1", a),
+            None => m,
         }
-        m
     };
     let hub = args.hub_ratio.is_some_and(|r| r > 0.0);
     let mut names: Vec<String> = vec!["cl".into(), "hdv".into()];

@@ -163,11 +163,14 @@ pub fn mean_frequency(h: &History) -> Option<f64> {
     (span > 0.0).then(|| std::f64::consts::PI * (crossings.len() - 1) as f64 / span)
 }
 
+/// Mode counts by field name.
+pub type ModeCounts = Vec<(String, usize)>;
+
 /// The mode-count check of one model.
 #[derive(Clone, Debug)]
 pub struct Convergence {
     /// Mode counts `mu` and `mu + 1`, by field.
-    pub modes: (Vec<(String, usize)>, Vec<(String, usize)>),
+    pub modes: (ModeCounts, ModeCounts),
     /// What was measured (relative difference, or relative difference of the
     /// divergence times).
     pub measure: f64,

@@ -19,7 +19,7 @@ use kanegen::scene_file::{Scene, Signal, linear_field_of};
 use kanegen_runtime::generic::{GenericSystem, Parameters};
 use kanegen_runtime::integrate::{Method, SolverOptions, StepStatus, Stepper};
 use kanegen_runtime::ir::DerivedSystem;
-use kanegen_runtime::profile::{Motion, Profile, TableProfile};
+use kanegen_runtime::profile::{BoundMotion, Motion, Profile, TableProfile};
 use kanegen_runtime::system::Outputs;
 use nalgebra::DVector;
 
@@ -313,15 +313,15 @@ pub fn motion(scene: &Scene, system: &DerivedSystem) -> Result<Motion, Error> {
     for (name, sig) in &scene.motion {
         let p = profile(sig)
             .map_err(|e| Error::new(format!("{}: `motion.{name}`: {e}", scene.file)))?;
-        let Some(k) = system.signals.iter().position(|s| s == name) else {
+        if !system.signals.contains(name) {
             return Err(Error::new(format!(
                 "{}: `motion.{name}`: model `{}` has no signal `{name}` (its signals: {})",
                 scene.file,
                 system.model,
                 system.signals.join(", ")
             )));
-        };
-        m = m.with(k, p);
+        }
+        m = m.with(name.clone(), p);
     }
     Ok(m)
 }
@@ -355,7 +355,7 @@ pub struct Assembled {
     /// The derived term table.
     pub derived: Arc<DerivedSystem>,
     /// The numeric system.
-    pub system: GenericSystem<Motion>,
+    pub system: GenericSystem<BoundMotion>,
     /// Whether every motion signal is constant.
     pub time_invariant: bool,
     /// Mode counts by field name.
@@ -380,7 +380,7 @@ impl Assembled {
         let names = self.system.output_names();
         (0..names.len())
             .filter(|k| {
-                linear_field_of(&self.derived, &names[*k]).is_ok_and(|f| {
+                linear_field_of(&self.derived, names[*k]).is_ok_and(|f| {
                     self.derived
                         .fields
                         .iter()
@@ -438,7 +438,7 @@ pub fn assemble(scene: &Scene) -> Result<Assembled, Error> {
         time_invariant,
         ..Parameters::default()
     };
-    let sys = GenericSystem::new(&system, &params, motion)
+    let sys = GenericSystem::with_motion(&system, &params, &motion)
         .map_err(|e| Error::new(at(&format!("model `{}`: {e}", scene.model))))?;
     Ok(Assembled {
         derived: system,

@@ -449,6 +449,12 @@ impl Grid {
         Ok(Grid { axes, values })
     }
 
+    /// Whether the grid has no points (never, once built).
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     /// Number of points.
     #[must_use]
     pub fn len(&self) -> usize {
@@ -841,17 +847,23 @@ impl Record {
 // ---------------------------------------------------------------------------
 // Measuring one point
 
-fn peaks(scene: &Scene) -> Result<(usize, f64, f64), Error> {
-    let motion = engine::motion(scene, &*scene.system()?)?;
+/// The peak spin (and the signal that reaches it) and the peak axial
+/// acceleration of a scene's motion. The frame declares its angular
+/// velocity first and its base velocity second, so the model's signals
+/// 0..3 are the spin rates about a1..a3 and signal 3 is the axial speed.
+fn peaks(scene: &Scene) -> Result<(String, f64, f64), Error> {
+    let system = scene.system()?;
+    let motion = engine::motion(scene, &system)?;
+    let profile = |k: usize| system.signals.get(k).and_then(|n| motion.get(n));
     let samples = 2000;
     let mut spin = [0.0f64; 3];
     let mut accel = f64::NEG_INFINITY;
     for k in 0..=samples {
         let t = scene.solve.t_end * k as f64 / samples as f64;
         for (a, s) in spin.iter_mut().enumerate() {
-            *s = s.max(motion.signals[a].value(t).abs());
+            *s = s.max(profile(a).map_or(0.0, |p| p.value(t).abs()));
         }
-        accel = accel.max(motion.signals[3].rate(t));
+        accel = accel.max(profile(3).map_or(0.0, |p| p.rate(t)));
     }
     let (axis, peak) = spin
         .iter()
@@ -859,7 +871,8 @@ fn peaks(scene: &Scene) -> Result<(usize, f64, f64), Error> {
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(&b.1))
         .expect("three axes");
-    Ok((axis, peak, accel))
+    let name = system.signals.get(axis).cloned().unwrap_or_default();
+    Ok((name, peak, accel))
 }
 
 fn predictors(scene: &Scene) -> Result<Predictors, Error> {
@@ -870,6 +883,7 @@ fn predictors(scene: &Scene) -> Result<Predictors, Error> {
         p.cl_stiffness_min = probe.cl_total.iter().copied().fold(f64::INFINITY, f64::min);
     }
     let (axis, peak_spin, peak_accel) = peaks(scene)?;
+    let axial_speed = scene.system()?.signals.get(3).cloned().unwrap_or_default();
     p.peak_spin = peak_spin;
     p.peak_accel = peak_accel;
     let steady = |model: &str| -> Result<SteadyModel, Error> {
@@ -882,13 +896,13 @@ fn predictors(scene: &Scene) -> Result<Predictors, Error> {
     };
     if peak_spin > 0.0 {
         p.critical_speed = steady("cl")?
-            .critical_spin_speed(axis, 4.0 * peak_spin)
+            .critical_spin_speed(&axis, 4.0 * peak_spin)
             .map_err(|e| Error::new(format!("{}: critical speed: {e}", scene.file)))?
             .unwrap_or(f64::INFINITY);
     }
     if peak_accel > 0.0 {
         p.buckling_accel = steady("hdv")?
-            .buckling_acceleration(0, 4.0 * peak_accel)
+            .buckling_acceleration(&axial_speed, 4.0 * peak_accel)
             .map_err(|e| Error::new(format!("{}: buckling: {e}", scene.file)))?
             .unwrap_or(f64::INFINITY);
     }

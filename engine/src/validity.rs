@@ -514,7 +514,7 @@ pub fn merge(
     tolerance: &str,
     log: &dyn Fn(&str),
 ) -> Result<MergeOutcome, Error> {
-    let tol = sweep::parse_tolerance(&tolerance)?;
+    let tol = sweep::parse_tolerance(tolerance)?;
     let mut first: Option<(Table, PathBuf)> = None;
     let mut rows: BTreeMap<Vec<usize>, Record> = BTreeMap::new();
     let (mut read, mut duplicates, mut conflicting) = (0usize, 0usize, 0usize);

@@ -31,7 +31,6 @@ use std::time::{Duration, Instant};
 
 use kanegen_runtime::generic::GenericSystem;
 use kanegen_runtime::integrate::{Method, SolveError, SolverOptions, solve};
-use kanegen_runtime::profile::Motion;
 use kanegen_runtime::system::Outputs;
 use nalgebra::DVector;
 
@@ -232,7 +231,7 @@ pub struct Results {
 
 /// A scene ready to solve: system, initial state, output times.
 struct Prepared {
-    system: GenericSystem<Motion>,
+    system: GenericSystem<kanegen_runtime::profile::BoundMotion>,
     y0: DVector<f64>,
     times: Vec<f64>,
     /// Indices of `tip_u2` / `tip_u3` among the system's outputs.
@@ -250,7 +249,7 @@ fn prepare(scene: &Scene, t_end: f64) -> Result<Prepared, Error> {
         .transverse_outputs()
         .into_iter()
         .filter(|k| {
-            kanegen::scene_file::linear_field_of(&a.derived, &names[*k])
+            kanegen::scene_file::linear_field_of(&a.derived, names[*k])
                 .is_ok_and(|f| a.first_mode(&f).is_some())
         })
         .collect();
@@ -578,10 +577,8 @@ fn run_case(
     quick: bool,
 ) -> Result<(), Error> {
     let mut scene = seed_scene(seed, model, None)?;
-    if quick {
-        if let Some(c) = scene.modes.get("u2") {
-            scene.modes.set("u2", c.min(2));
-        }
+    if quick && let Some(c) = scene.modes.get("u2") {
+        scene.modes.set("u2", c.min(2));
     }
     let (t_end, cut, _) = window(&scene, quick)?;
     let p = prepare(&scene, t_end)?;
@@ -932,6 +929,18 @@ pub fn summary(res: &Results, command: &str) -> String {
     s
 }
 
+/// Mode counts in the model's field order, for the tables.
+fn counts_of(modes: &kanegen::scene_file::Modes) -> Vec<usize> {
+    modes.counts.iter().map(|(_, c)| *c).collect()
+}
+
+fn join_counts(c: &[usize]) -> String {
+    c.iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -946,16 +955,4 @@ mod tests {
     fn machine_line_names_the_profile() {
         assert!(Machine::detect().line().contains("build profile"));
     }
-}
-
-/// Mode counts in the model's field order, for the tables.
-fn counts_of(modes: &kanegen::scene_file::Modes) -> Vec<usize> {
-    modes.counts.iter().map(|(_, c)| *c).collect()
-}
-
-fn join_counts(c: &[usize]) -> String {
-    c.iter()
-        .map(ToString::to_string)
-        .collect::<Vec<_>>()
-        .join(",")
 }
