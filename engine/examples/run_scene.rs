@@ -2,7 +2,14 @@
 //! `cargo run -p kanegen-engine --example run_scene -- SCENE.toml OUT.csv`
 use kanegen_engine::{Scene, run};
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn main() {
+    if let Err(e) = simulate_and_write() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn simulate_and_write() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let scene_file = args
         .next()

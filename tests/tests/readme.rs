@@ -12,3 +12,14 @@ fn readme_quickstart_is_the_example_build_script() {
         "README.md must quote examples/turbine-blade/build.rs verbatim"
     );
 }
+
+#[test]
+fn readme_library_example_is_the_engine_example() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let readme = std::fs::read_to_string(format!("{root}/README.md")).unwrap();
+    let example = std::fs::read_to_string(format!("{root}/engine/examples/run_scene.rs")).unwrap();
+    assert!(
+        readme.contains(&example),
+        "README.md must quote engine/examples/run_scene.rs verbatim"
+    );
+}
