@@ -194,7 +194,7 @@ fn inventory() {
         // solver settings
         (
             edit("dop853", "euler"),
-            "error: bad.toml:18:10: `solve.method`: unknown method \"euler\", expected one of \"rk4\", \"dopri5\", \"dop853\", \"sdirk4\", \"exact\"",
+            "error: bad.toml:18:10: `solve.method`: unknown method \"euler\", expected one of \"auto\", \"rk4\", \"dopri5\", \"dop853\", \"sdirk4\", \"exact\"",
         ),
         (
             edit("dop853", "rk4"),

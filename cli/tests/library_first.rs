@@ -191,3 +191,41 @@ fn stiffness_advice_speaks_the_scene_format() {
     let kept = std::fs::read_to_string(d.join("out.incomplete.csv")).unwrap();
     assert!(kept.starts_with("t,tip_u1,tip_u2,tip_u3\n") && kept.lines().count() > 10);
 }
+
+/// Issue 13: the default method never fails on a stiff scene (HDV spin-up
+/// with three axial modes at 760-6,800 rad/s, where DOP853 stops at the
+/// stiffness test), and says where it switched.
+#[test]
+fn the_default_method_survives_a_stiff_spin_up() {
+    let d = dir("auto");
+    std::fs::write(
+        d.join("stiff.toml"),
+        scene("t_end = 5.0\noutput_every = 0.1"),
+    )
+    .unwrap();
+    let o = kanegen(&["simulate", "stiff.toml", "-o", "out.csv"], &d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("then sdirk4 from t ="), "{e}");
+    let csv = std::fs::read_to_string(d.join("out.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 51, "every row to t_end");
+    assert!(csv.lines().last().unwrap().starts_with("5,"));
+}
+
+#[test]
+fn auto_with_a_fixed_step_names_both_keys() {
+    let d = dir("autostep");
+    std::fs::write(
+        d.join("s.toml"),
+        scene("t_end = 1.0\nstep = 1e-3\noutput_every = 0.1"),
+    )
+    .unwrap();
+    let o = kanegen(&["simulate", "s.toml"], &d);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.starts_with("error: s.toml:"), "{e}");
+    assert!(
+        e.contains("`solve.step`") && e.contains("`solve.method` \"auto\""),
+        "{e}"
+    );
+}

@@ -635,7 +635,7 @@ const ROOT_KEYS: [&str; 7] = [
 ];
 
 /// The integrator names a scene may give.
-pub const METHOD_NAMES: [&str; 5] = ["rk4", "dopri5", "dop853", "sdirk4", "exact"];
+pub const METHOD_NAMES: [&str; 6] = ["auto", "rk4", "dopri5", "dop853", "sdirk4", "exact"];
 
 // ---------------------------------------------------------------------------
 // Validation.
@@ -943,7 +943,8 @@ impl Ctx<'_> {
 
         // solve
         let method = match &s.method {
-            None => "dop853".to_string(),
+            // The default never fails on stiffness (the runtime's Method::Auto).
+            None => "auto".to_string(),
             Some(v) => {
                 let name = v.get_ref().to_ascii_lowercase();
                 if !METHOD_NAMES.contains(&name.as_str()) {
@@ -972,6 +973,13 @@ impl Ctx<'_> {
             None => None,
             Some(v) => Some(self.positive("solve.step", v, "step in s")?),
         };
+        if let (Some(v), "auto") = (&s.step, method.as_str()) {
+            return Err(self.err(
+                "solve.step",
+                v.span(),
+                "`solve.method` \"auto\" (the default) chooses its own steps: remove `solve.step`, or name a fixed-step method (`method = \"rk4\"`)",
+            ));
+        }
         if method == "rk4" && step.is_none() {
             return Err(self.err(
                 "solve.method",

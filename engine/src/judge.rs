@@ -475,6 +475,7 @@ mod tests {
             stop: None,
             work: Work::default(),
             method: "rk4".into(),
+            methods: vec![(0.0, "rk4".into())],
         }
     }
 

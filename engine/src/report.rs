@@ -98,7 +98,7 @@ fn work_row(out: &mut String, label: &str, h: &History) {
         "| {label} | {} | ({}) | {} | {} | {} | {:.0} |",
         h.model,
         counts(&h.modes),
-        h.method,
+        crate::run::methods_text(&h.methods),
         h.work.steps,
         h.work.rhs_evals,
         h.work.wall.as_secs_f64() * 1000.0
@@ -265,7 +265,7 @@ pub fn render(results: &[SceneResult], info: &RunInfo) -> String {
         );
         let _ = writeln!(
             o,
-            "| run | model | modes (axial,u2,u3) | method | steps | rhs evaluations | wall (ms) |"
+            "| run | model | modes (axial,u2,u3) | methods that ran | steps | rhs evaluations | wall (ms) |"
         );
         let _ = writeln!(o, "|---|---|---|---|---|---|---|");
         work_row(&mut o, "mu", &r.base.0);

@@ -78,8 +78,11 @@ pub struct Summary {
     pub stop: Option<Stop>,
     /// Work counters.
     pub work: Work,
-    /// The integrator used.
+    /// The integrator asked for (`solve.method`).
     pub method: String,
+    /// The methods that ran, each with the time it started at (`auto` may
+    /// switch from an explicit to a stiff method).
+    pub methods: Vec<(f64, String)>,
     /// Rows produced.
     pub rows: usize,
 }
@@ -165,8 +168,10 @@ pub struct History {
     pub stop: Option<Stop>,
     /// Work counters.
     pub work: Work,
-    /// The integrator used.
+    /// The integrator asked for.
     pub method: String,
+    /// The methods that ran, each with the time it started at.
+    pub methods: Vec<(f64, String)>,
 }
 
 impl History {
@@ -566,6 +571,7 @@ fn solver_options(scene: &Scene, time_invariant: bool) -> Result<(Method, Solver
         "dopri5" => Method::Dopri5,
         "dop853" => Method::Dop853,
         "sdirk4" => Method::Sdirk4,
+        "auto" => Method::Auto,
         "exact" => {
             if !time_invariant {
                 return Err(Error::new(at(
@@ -584,12 +590,41 @@ fn solver_options(scene: &Scene, time_invariant: bool) -> Result<(Method, Solver
     options.rtol = s.rtol;
     options.atol = s.atol;
     options.max_steps = 50_000_000;
-    if matches!(method, Method::Exact) {
+    if matches!(method, Method::Exact) || (method == Method::Auto && time_invariant) {
+        // The propagator steps from output time to output time.
         options.h0 = Some(s.output_every);
     } else if let Some(h) = s.step {
         options.h0 = Some(h);
     }
     Ok((method, options))
+}
+
+/// The scene-file name of a method (`solve.method`).
+#[must_use]
+pub fn method_name(m: Method) -> &'static str {
+    match m {
+        Method::Rk4 { .. } => "rk4",
+        Method::Dopri5 => "dopri5",
+        Method::Dop853 => "dop853",
+        Method::Sdirk4 => "sdirk4",
+        Method::Exact => "exact",
+        Method::Auto => "auto",
+        _ => "other",
+    }
+}
+
+/// `dop853, then sdirk4 from t = 23.1 s` for a run's method segments.
+#[must_use]
+pub fn methods_text(segments: &[(f64, String)]) -> String {
+    let mut parts = Vec::new();
+    for (k, (t, m)) in segments.iter().enumerate() {
+        parts.push(if k == 0 {
+            m.clone()
+        } else {
+            format!("then {m} from t = {t:.4} s")
+        });
+    }
+    parts.join(", ")
 }
 
 /// A solver message for a scene-file user: the runtime advises in its Rust
@@ -645,6 +680,7 @@ pub fn simulate(
         stop: None,
         work: Work::default(),
         method: s.method.clone(),
+        methods: Vec::new(),
         rows: 0,
     };
     let diverged = |t: f64, out: &[f64]| -> Option<Stop> {
@@ -719,6 +755,11 @@ pub fn simulate(
             last_report = Instant::now();
         }
     }
+    summary.methods = stepper
+        .segments()
+        .iter()
+        .map(|(t, m)| (*t, method_name(*m).to_string()))
+        .collect();
     let st = stepper.stats();
     summary.work = Work {
         steps: st.steps,
@@ -760,6 +801,7 @@ pub fn run(scene: &Scene, progress: &dyn Fn(f64)) -> Result<History, Error> {
         stop: summary.stop,
         work: summary.work,
         method: summary.method,
+        methods: summary.methods,
     })
 }
 

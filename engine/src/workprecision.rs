@@ -107,18 +107,7 @@ impl Setting {
     }
 }
 
-/// The scene-file name of a method.
-#[must_use]
-pub fn method_name(m: Method) -> &'static str {
-    match m {
-        Method::Rk4 { .. } => "rk4",
-        Method::Dopri5 => "dopri5",
-        Method::Dop853 => "dop853",
-        Method::Sdirk4 => "sdirk4",
-        Method::Exact => "exact",
-        _ => "other",
-    }
-}
+pub use crate::run::method_name;
 
 /// A timed point of the work-precision diagram.
 #[derive(Clone, Debug)]

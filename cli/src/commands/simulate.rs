@@ -56,6 +56,12 @@ pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
             (summary, None)
         }
     };
+    if summary.methods.len() > 1 {
+        eprintln!(
+            "note: method \"auto\" ran {} (Hairer's stiffness test fired)",
+            kanegen_engine::run::methods_text(&summary.methods)
+        );
+    }
     match &summary.stop {
         None => Ok(()),
         Some(Stop::Diverged { time, reason }) => {

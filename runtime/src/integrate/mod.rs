@@ -8,6 +8,7 @@
 //! | [`Method::Dop853`] | Dormand-Prince 8(5,3), adaptive, 7th-order dense output | here (after Hairer's `dop853.f`) |
 //! | [`Method::Sdirk4`] | L-stable, stiffly accurate SDIRK of order 4 (Hairer-Wanner), adaptive | here |
 //! | [`Method::Exact`] | matrix-exponential propagator, time-invariant systems only | here (nalgebra `exp`) |
+//! | [`Method::Auto`] | Exact if time-invariant; else DOP853, switching to the stiff method when Hairer's stiffness test fires | here (the idea of DifferentialEquations.jl's `AutoTsit5(Rosenbrock23())`) |
 //!
 //! **Why everything is here.** `differential-equations` 0.7.0 was evaluated
 //! and, for a while, used for the explicit Dormand-Prince methods. Its step
@@ -69,6 +70,14 @@ pub enum Method {
     /// output time to output time; the propagator is recomputed only when the
     /// interval changes.
     Exact,
+    /// The default: never fails where a stiff method would succeed.
+    /// [`Method::Exact`] for a time-invariant system (with [`SolverOptions::h0`]
+    /// as its step, as for `Exact`); otherwise [`Method::Dop853`] (fastest on
+    /// the non-stiff bending dynamics), and when Hairer's stiffness test
+    /// fires, [`Method::Sdirk4`] from the last accepted step on: every step
+    /// already taken is kept. [`Stepper::segments`] says which methods ran
+    /// and from when.
+    Auto,
 }
 
 /// Solver settings. Construct with [`Default`] and set fields.
@@ -383,6 +392,8 @@ where
     t_end: f64,
     options: SolverOptions,
     stats: Stats,
+    /// `(start time, method)` of each method that ran, in order.
+    segments: Vec<(f64, Method)>,
 }
 
 impl<S: FirstOrderSystem> std::fmt::Debug for Stepper<'_, S>
@@ -435,7 +446,7 @@ where
         }
         let adaptive = matches!(
             options.method,
-            Method::Dopri5 | Method::Dop853 | Method::Sdirk4
+            Method::Dopri5 | Method::Dop853 | Method::Sdirk4 | Method::Auto
         );
         if adaptive {
             let rtol_ok = options.rtol > 0.0 && options.rtol.is_finite();
@@ -457,7 +468,14 @@ where
                 return Err(invalid(format!("h_max = {h} must be positive")));
             }
         }
-        let kernel: Box<dyn Kernel<S> + 'a> = match options.method {
+        // Auto: exact for time-invariant systems, else explicit first.
+        let first = match options.method {
+            Method::Auto if system.is_time_invariant() => Method::Exact,
+            Method::Auto => Method::Dop853,
+            m => m,
+        };
+        let kernel: Box<dyn Kernel<S> + 'a> = match first {
+            Method::Auto => unreachable!("resolved above"),
             Method::Rk4 { step } => {
                 if !(step > 0.0 && step.is_finite()) {
                     return Err(invalid(format!(
@@ -493,7 +511,24 @@ where
             t_end,
             options,
             stats,
+            segments: vec![(t0, first)],
         })
+    }
+
+    /// The methods that ran, each with the time it started at: one entry,
+    /// unless [`Method::Auto`] switched to the stiff method.
+    pub fn segments(&self) -> &[(f64, Method)] {
+        &self.segments
+    }
+
+    /// The method running now.
+    pub fn method(&self) -> Method {
+        self.segments.last().map_or(self.options.method, |s| s.1)
+    }
+
+    /// Whether the method running now steps between given times (Exact).
+    fn steps_to_outputs(&self) -> bool {
+        matches!(self.method(), Method::Exact)
     }
 
     /// Attempt one step toward the end time.
@@ -513,7 +548,32 @@ where
             });
         }
         self.stats.steps += 1;
-        let accepted = self.kernel.step(self.system, limit, &mut self.stats)?;
+        let accepted = match self.kernel.step(self.system, limit, &mut self.stats) {
+            Err(SolveError::StiffnessDetected { .. })
+                if self.options.method == Method::Auto && self.method() != Method::Sdirk4 =>
+            {
+                // The explicit kernel stopped at its last accepted step
+                // (outputs up to it are served): continue from there with
+                // the stiff method.
+                let (t, y) = (self.kernel.t(), self.kernel.y().clone());
+                let remaining = SolverOptions {
+                    method: Method::Sdirk4,
+                    h0: None,
+                    ..self.options
+                };
+                self.kernel = Box::new(sdirk4::Sdirk4::new(
+                    self.system,
+                    t,
+                    &y,
+                    self.t_end,
+                    &remaining,
+                ));
+                self.stats.rhs_evals += 1;
+                self.segments.push((t, Method::Sdirk4));
+                self.kernel.step(self.system, limit, &mut self.stats)?
+            }
+            other => other?,
+        };
         if accepted {
             self.stats.accepted += 1;
             if self.kernel.y().iter().any(|v| !v.is_finite()) {
@@ -617,7 +677,7 @@ where
         Ok(s) => s,
         Err(e) => return Err(fail(e, sol)),
     };
-    let exact = matches!(options.method, Method::Exact);
+    let exact = stepper.steps_to_outputs();
     let mut out = y0.clone();
     let mut idx = 0;
     loop {
