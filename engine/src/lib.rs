@@ -16,9 +16,7 @@
 //! use kanegen_engine::{Scene, simulate, CsvSink};
 //!
 //! let scene = Scene::load("examples/scenes/spin-up-ts15.toml".as_ref())?;
-//! let system = scene.system()?;
-//! let outputs: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
-//! let mut csv = CsvSink::new(std::io::stdout(), &outputs, &scene.solve.outputs)?;
+//! let mut csv = CsvSink::new(std::io::stdout(), &scene.solve.outputs);
 //! let summary = simulate(&scene, &mut csv, &|_t| {})?;
 //! eprintln!("{} rows, {} steps", summary.rows, summary.work.steps);
 //! # Ok::<(), Box<dyn std::error::Error>>(())

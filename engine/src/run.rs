@@ -90,6 +90,16 @@ pub struct Summary {
 /// Where a run's rows go, as they are computed: every output of the model
 /// at one output time.
 pub trait RowSink {
+    /// The run's columns, before its first row: the outputs of the
+    /// assembled system, in order (after specialization, the wanted ones).
+    ///
+    /// # Errors
+    /// The sink cannot start (a header that cannot be written).
+    fn begin(&mut self, outputs: &[String]) -> std::io::Result<()> {
+        let _ = outputs;
+        Ok(())
+    }
+
     /// One row: the output time and the value of every output.
     ///
     /// # Errors
@@ -99,53 +109,70 @@ pub trait RowSink {
 }
 
 /// A [`RowSink`] writing CSV (`t` and the wanted outputs, in the model's
-/// order) through the runtime's writer, row by row.
+/// order) through the runtime's writer, row by row; the header is written
+/// when the run says what its columns are.
 pub struct CsvSink<W: std::io::Write> {
-    writer: kanegen_runtime::csv::CsvWriter<W>,
+    out: Option<W>,
+    writer: Option<kanegen_runtime::csv::CsvWriter<W>>,
+    wanted: Vec<String>,
     columns: Vec<usize>,
     buf: Vec<f64>,
 }
 
 impl<W: std::io::Write> CsvSink<W> {
-    /// Write the header `t,<wanted...>` (the wanted outputs in the order of
-    /// `outputs`, the model's).
-    ///
-    /// # Errors
-    /// The writer failed, or a wanted output is not among `outputs`.
-    pub fn new(out: W, outputs: &[String], wanted: &[String]) -> std::io::Result<Self> {
-        if let Some(w) = wanted.iter().find(|w| !outputs.contains(w)) {
-            return Err(std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                format!("unknown output `{w}` (outputs: {})", outputs.join(", ")),
-            ));
+    /// A sink for the `wanted` outputs (by name).
+    pub fn new(out: W, wanted: &[String]) -> Self {
+        CsvSink {
+            out: Some(out),
+            writer: None,
+            wanted: wanted.to_vec(),
+            columns: Vec::new(),
+            buf: Vec::with_capacity(wanted.len() + 1),
         }
-        let columns: Vec<usize> = (0..outputs.len())
-            .filter(|k| wanted.contains(&outputs[*k]))
-            .collect();
-        let mut header = vec!["t"];
-        header.extend(columns.iter().map(|k| outputs[*k].as_str()));
-        Ok(CsvSink {
-            writer: kanegen_runtime::csv::CsvWriter::new(out, &header)?,
-            buf: Vec::with_capacity(columns.len() + 1),
-            columns,
-        })
     }
 
     /// Flush and return the writer.
     ///
     /// # Errors
-    /// The final flush failed.
+    /// The final flush failed, or the run never began.
     pub fn finish(self) -> std::io::Result<W> {
-        self.writer.finish()
+        match (self.writer, self.out) {
+            (Some(w), _) => w.finish(),
+            (None, Some(out)) => Ok(out),
+            (None, None) => Err(std::io::Error::other("CSV sink without output")),
+        }
     }
 }
 
 impl<W: std::io::Write> RowSink for CsvSink<W> {
+    fn begin(&mut self, outputs: &[String]) -> std::io::Result<()> {
+        if let Some(w) = self.wanted.iter().find(|w| !outputs.contains(w)) {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("unknown output `{w}` (outputs: {})", outputs.join(", ")),
+            ));
+        }
+        self.columns = (0..outputs.len())
+            .filter(|k| self.wanted.contains(&outputs[*k]))
+            .collect();
+        let mut header = vec!["t"];
+        header.extend(self.columns.iter().map(|k| outputs[*k].as_str()));
+        let out = self
+            .out
+            .take()
+            .ok_or_else(|| std::io::Error::other("CSV sink begun twice"))?;
+        self.writer = Some(kanegen_runtime::csv::CsvWriter::new(out, &header)?);
+        Ok(())
+    }
+
     fn row(&mut self, t: f64, values: &[f64]) -> std::io::Result<()> {
+        let Some(writer) = self.writer.as_mut() else {
+            return Err(std::io::Error::other("CSV row before the header"));
+        };
         self.buf.clear();
         self.buf.push(t);
         self.buf.extend(self.columns.iter().map(|k| values[*k]));
-        self.writer.row(&self.buf)
+        writer.row(&self.buf)
     }
 }
 
@@ -249,7 +276,8 @@ impl History {
     /// # Errors
     /// The writer failed.
     pub fn write_csv<W: std::io::Write>(&self, out: W, wanted: &[String]) -> std::io::Result<()> {
-        let mut sink = CsvSink::new(out, &self.outputs, wanted)?;
+        let mut sink = CsvSink::new(out, wanted);
+        sink.begin(&self.outputs)?;
         for (i, t) in self.times.iter().enumerate() {
             sink.row(*t, self.row(i))?;
         }
@@ -355,6 +383,23 @@ pub fn output_times(t_end: f64, dt: f64) -> Vec<f64> {
     (0..n).map(|k| output_time(k, t_end, dt)).collect()
 }
 
+/// Whether a run specializes its system to the scene first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Specialize {
+    /// The generator's `specialize` phase, with the same drop list that
+    /// `kanegen audit MODEL --scene SCENE.toml` prints: terms whose motion
+    /// factor the scene makes zero, fields nothing excites, outputs not
+    /// wanted. A system whose surviving motion factors are all constant is
+    /// time-invariant (and `auto` propagates it exactly), even if some
+    /// signal varies (`v1 = 25 t` drives only `dv1`).
+    Scene,
+    /// Like [`Specialize::Scene`], but keep every output (the studies compare
+    /// the transverse outputs whatever the scene writes).
+    SceneAllOutputs,
+    /// The whole derived system, as derived.
+    Off,
+}
+
 /// A scene's system, assembled.
 pub struct Assembled {
     /// The derived term table.
@@ -363,8 +408,10 @@ pub struct Assembled {
     pub system: GenericSystem<BoundMotion>,
     /// Whether every motion signal is constant.
     pub time_invariant: bool,
-    /// Mode counts by field name.
+    /// Mode counts by field name (the kept fields, after specialization).
     pub modes: Vec<(String, usize)>,
+    /// What specialization left out, and why (empty without it).
+    pub dropped: Vec<kanegen::specialize::Dropped>,
 }
 
 impl Assembled {
@@ -402,6 +449,14 @@ impl Assembled {
 /// The model cannot be derived, lacks a constant, has a field no `[modes]`
 /// entry can count, or cannot be assembled.
 pub fn assemble(scene: &Scene) -> Result<Assembled, Error> {
+    assemble_with(scene, Specialize::SceneAllOutputs)
+}
+
+/// [`assemble`], specialized as asked.
+///
+/// # Errors
+/// As [`assemble`], or a scene the specialization refuses.
+pub fn assemble_with(scene: &Scene, how: Specialize) -> Result<Assembled, Error> {
     let system = scene
         .system()
         .map_err(|e| Error::new(format!("model `{}`: {e}", scene.model)))?;
@@ -436,7 +491,27 @@ pub fn assemble(scene: &Scene) -> Result<Assembled, Error> {
     }
     let modes = scene.field_modes(&system).map_err(|e| Error::new(at(&e)))?;
     let motion = motion(scene, &system)?;
-    let time_invariant = motion.is_time_invariant();
+    let mut time_invariant = motion.is_time_invariant();
+    let (system, modes, dropped) = match how {
+        Specialize::Off => (system, modes, Vec::new()),
+        Specialize::Scene | Specialize::SceneAllOutputs => {
+            let mut spec = scene.spec(&system);
+            if how == Specialize::SceneAllOutputs {
+                spec.outputs.clear();
+            }
+            let sp = kanegen::specialize::specialize(&system, &spec, &modes)
+                .map_err(|e| Error::new(at(&e.to_string())))?;
+            time_invariant |= sp.is_time_invariant();
+            let kept: Vec<(String, usize)> = sp
+                .system
+                .fields
+                .iter()
+                .map(|f| f.name.clone())
+                .zip(sp.modes.iter().copied())
+                .collect();
+            (Arc::new(sp.system), kept, sp.dropped)
+        }
+    };
     let params = Parameters {
         constants,
         mode_counts: modes.iter().cloned().collect(),
@@ -450,6 +525,7 @@ pub fn assemble(scene: &Scene) -> Result<Assembled, Error> {
         system: sys,
         time_invariant,
         modes,
+        dropped,
     })
 }
 
@@ -652,6 +728,20 @@ pub fn simulate(
     sink: &mut dyn RowSink,
     progress: &dyn Fn(f64),
 ) -> Result<Summary, Error> {
+    simulate_with(scene, Specialize::Scene, sink, progress)
+}
+
+/// [`simulate`], specialized as asked: the rows hold the outputs of the
+/// assembled system ([`Summary::outputs`]).
+///
+/// # Errors
+/// As [`simulate`].
+pub fn simulate_with(
+    scene: &Scene,
+    how: Specialize,
+    sink: &mut dyn RowSink,
+    progress: &dyn Fn(f64),
+) -> Result<Summary, Error> {
     let started = Instant::now();
     let at = |what: &str| format!("{}: {what}", scene.file);
     let s = &scene.solve;
@@ -663,7 +753,7 @@ pub fn simulate(
         ))));
     }
     let count = count as usize;
-    let assembled = assemble(scene)?;
+    let assembled = assemble_with(scene, how)?;
     let sys = &assembled.system;
     let names = sys.output_names().to_vec();
     let mut buf = vec![0.0; names.len()];
@@ -705,6 +795,7 @@ pub fn simulate(
     };
     let sink_error = |e: std::io::Error| Error::new(format!("writing the rows: {e}"));
 
+    sink.begin(&summary.outputs).map_err(sink_error)?;
     sys.outputs_inplace(&y0, &mut buf);
     sink.row(0.0, &buf).map_err(sink_error)?;
     summary.rows = 1;
@@ -781,10 +872,19 @@ pub fn simulate(
 /// # Errors
 /// As [`simulate`].
 pub fn run(scene: &Scene, progress: &dyn Fn(f64)) -> Result<History, Error> {
+    run_with(scene, Specialize::SceneAllOutputs, progress)
+}
+
+/// [`run`], specialized as asked.
+///
+/// # Errors
+/// As [`simulate`].
+pub fn run_with(scene: &Scene, how: Specialize, progress: &dyn Fn(f64)) -> Result<History, Error> {
     let mut times = Vec::new();
     let mut values = Vec::new();
-    let summary = simulate(
+    let summary = simulate_with(
         scene,
+        how,
         &mut Collect {
             times: &mut times,
             values: &mut values,

@@ -22,8 +22,6 @@ use crate::CliError;
 /// failure, or an output that cannot be written.
 pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
     let scene = Scene::load(scene_path)?;
-    let system = scene.system()?;
-    let outputs: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
     let wanted = &scene.solve.outputs;
     let (summary, incomplete) = match output {
         Some(path) => {
@@ -31,7 +29,7 @@ pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
                 .map_err(|e| CliError::new(format!("{}: cannot create: {e}", path.display())))?;
             let cannot =
                 |e: std::io::Error| CliError::new(format!("{}: cannot write: {e}", path.display()));
-            let mut sink = CsvSink::new(file, &outputs, wanted).map_err(cannot)?;
+            let mut sink = CsvSink::new(file, wanted);
             let summary = simulate(&scene, &mut sink, &|_| {})?;
             let file = sink.finish().map_err(cannot)?;
             if matches!(summary.stop, Some(Stop::SolverFailed { .. })) {
@@ -46,8 +44,7 @@ pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
         }
         None => {
             let stdout = std::io::stdout().lock();
-            let mut sink = CsvSink::new(stdout, &outputs, wanted)
-                .map_err(|e| CliError::new(format!("standard output: {e}")))?;
+            let mut sink = CsvSink::new(stdout, wanted);
             let summary = simulate(&scene, &mut sink, &|_| {})?;
             drop(
                 sink.finish()
