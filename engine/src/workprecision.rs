@@ -386,6 +386,7 @@ fn note(msg: &str) {
 
 /// What one case (scene, model) is run with.
 struct Plan {
+    auto: Vec<f64>,
     dopri5: Vec<f64>,
     dop853: Vec<f64>,
     sdirk4: Vec<f64>,
@@ -400,6 +401,7 @@ impl Plan {
         let pow = |lo: i32, hi: i32| (lo..=hi).map(|k| 10f64.powi(-k)).collect::<Vec<_>>();
         if quick {
             Plan {
+                auto: pow(5, 8),
                 dopri5: pow(4, 6),
                 dop853: pow(5, 8),
                 sdirk4: pow(4, 5),
@@ -410,6 +412,7 @@ impl Plan {
             }
         } else {
             Plan {
+                auto: pow(4, 11),
                 dopri5: pow(3, 10),
                 dop853: pow(4, 11),
                 sdirk4: pow(3, 8),
@@ -626,6 +629,7 @@ fn run_case(
         }
     };
     for (method, tols) in [
+        (Method::Auto, &plan.auto),
         (Method::Dopri5, &plan.dopri5),
         (Method::Dop853, &plan.dop853),
         (Method::Sdirk4, &plan.sdirk4),

@@ -47,7 +47,10 @@ fn specialized_runs_keep_the_wanted_outputs() {
 /// then propagates exactly.
 #[test]
 fn specialization_drops_and_finds_time_invariance() {
-    let seed = SEEDS.iter().find(|s| s.id.contains("acceleration")).unwrap();
+    let seed = SEEDS
+        .iter()
+        .find(|s| s.id.contains("acceleration"))
+        .unwrap();
     let scene = Scene::parse(seed.text, &seed.path(), Path::new(".")).unwrap();
     let full = assemble_with(&scene, Specialize::Off).unwrap();
     let spec = assemble_with(&scene, Specialize::Scene).unwrap();
