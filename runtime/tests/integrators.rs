@@ -133,10 +133,12 @@ fn adaptive_methods_meet_tolerance() {
     // Dop853: measured 1.8e-10 at tol 1e-10; its 7th-order dense output runs
     // ~3 tol against ~0.3 tol at step ends (see the next test), so 10 tol.
     // (Through differential-equations 0.7.0 these were 2.5e-6 and 1e-6.)
+    // Sdirk4 and Radau5 at tol 1e-8: measured 1.1e-8 and 2.1e-9.
     for (m, tol, bound) in [
         (Method::Dopri5, 1e-8, 1e-7),
         (Method::Dop853, 1e-10, 1e-9),
         (Method::Sdirk4, 1e-8, 1e-6),
+        (Method::Radau5, 1e-8, 1e-6),
     ] {
         let (e, steps) = max_err_forced(m, tol, tol);
         println!("{m:?}: max error {e:e}, {steps} steps");
@@ -259,7 +261,7 @@ fn exact_matches_analytic_fixed_and_dyn() {
 #[test]
 fn stiff_method_takes_far_fewer_steps_than_dopri5() {
     // omega 1 and 1000, the fast mode damped and barely excited: dopri5 is
-    // held to h < 3.3/1000 by stability, SDIRK4 is not.
+    // held to h < 3.3/1000 by stability, SDIRK4 and Radau5 are not.
     let sys = TwoMode {
         w: [1.0, 1000.0],
         zeta: [0.0, 0.1],
@@ -267,21 +269,26 @@ fn stiff_method_takes_far_fewer_steps_than_dopri5() {
     };
     let y0 = SVector::<f64, 4>::new(1.0, 1e-6, 0.0, 0.0);
     let times = grid(2.0, 20);
-    let mut o = SolverOptions::with_method(Method::Sdirk4);
+    let mut o = SolverOptions::with_method(Method::Dopri5);
     o.rtol = 1e-6;
     o.atol = 1e-8;
-    let stiff = solve(&sys, 0.0, &y0, &times, &o).unwrap();
-    o.method = Method::Dopri5;
     let expl = solve(&sys, 0.0, &y0, &times, &o).unwrap();
-    println!("sdirk4 {:?}\ndopri5 {:?}", stiff.stats, expl.stats);
-    // Measured: 238 vs 850 steps (the fast transient must be resolved at first).
-    assert!(stiff.stats.steps * 3 < expl.stats.steps);
-    for (t, y) in stiff.times.iter().zip(&stiff.states) {
-        // rtol 1e-6: global error below 1e-4 on a unit amplitude.
-        assert_abs_diff_eq!(y[0], t.cos(), epsilon = 1e-4);
+    for method in [Method::Sdirk4, Method::Radau5] {
+        o.method = method;
+        let stiff = solve(&sys, 0.0, &y0, &times, &o).unwrap();
+        println!("{method:?} {:?}\ndopri5 {:?}", stiff.stats, expl.stats);
+        // Measured: sdirk4 238, radau5 215 vs dopri5 850 steps (the fast
+        // transient must be resolved at first).
+        assert!(stiff.stats.steps * 3 < expl.stats.steps);
+        for (t, y) in stiff.times.iter().zip(&stiff.states) {
+            // rtol 1e-6: global error below 1e-4 on a unit amplitude.
+            assert_abs_diff_eq!(y[0], t.cos(), epsilon = 1e-4);
+        }
+        // Time-invariant: the factors are reused, so far fewer LUs than
+        // stages (Radau5 counts a real and a complex one per step size).
+        let per_h = if method == Method::Radau5 { 2 } else { 1 };
+        assert!(stiff.stats.factorizations < per_h * stiff.stats.steps);
     }
-    // Time-invariant: the factors are reused, so far fewer LUs than stages.
-    assert!(stiff.stats.factorizations < stiff.stats.steps);
 }
 
 #[test]
@@ -395,6 +402,7 @@ fn nan_is_reported_with_partial_results() {
         Method::Dopri5,
         Method::Dop853,
         Method::Sdirk4,
+        Method::Radau5,
     ] {
         let f = solve(
             &Breaks,

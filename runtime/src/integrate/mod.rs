@@ -7,6 +7,7 @@
 //! | [`Method::Dopri5`] | Dormand-Prince 5(4), adaptive, 4th-order dense output | here (after Hairer's `dopri5.f`) |
 //! | [`Method::Dop853`] | Dormand-Prince 8(5,3), adaptive, 7th-order dense output | here (after Hairer's `dop853.f`) |
 //! | [`Method::Sdirk4`] | L-stable, stiffly accurate SDIRK of order 4 (Hairer-Wanner), adaptive | here |
+//! | [`Method::Radau5`] | Radau IIA of order 5, L-stable, stage order 3, adaptive | here (after Hairer's `radau5.f`) |
 //! | [`Method::Exact`] | matrix-exponential propagator, time-invariant systems only | here (nalgebra `exp`) |
 //!
 //! **Why everything is here.** `differential-equations` 0.7.0 was evaluated
@@ -35,6 +36,7 @@ mod dopri5;
 mod dormand_prince;
 mod exact;
 mod linalg;
+mod radau5;
 mod rk4;
 mod sdirk4;
 
@@ -62,6 +64,12 @@ pub enum Method {
     /// IV.6.5, gamma = 1/4), exploiting linearity in `y`. For stiff systems
     /// (axial modes). Dense output by cubic Hermite interpolation.
     Sdirk4,
+    /// Adaptive Radau IIA of order 5 (3 stages, stage order 3, L-stable),
+    /// after Hairer's `radau5.f`, exploiting linearity in `y`, with the
+    /// collocation polynomial as dense output. For stiff systems whose stiff
+    /// components are driven (axial modes under centrifugal load): its step
+    /// counts do not grow with the axial mode count, SDIRK4's do.
+    Radau5,
     /// The exact propagator `y(t+h) = e^{hA} y(t) + int_0^h e^{sA} b ds`,
     /// through the matrix exponential of the augmented matrix
     /// `[[A, b], [0, 0]]`. Only for systems with
@@ -435,7 +443,7 @@ where
         }
         let adaptive = matches!(
             options.method,
-            Method::Dopri5 | Method::Dop853 | Method::Sdirk4
+            Method::Dopri5 | Method::Dop853 | Method::Sdirk4 | Method::Radau5
         );
         if adaptive {
             let rtol_ok = options.rtol > 0.0 && options.rtol.is_finite();
@@ -469,6 +477,7 @@ where
             Method::Dopri5 => Box::new(dopri5::Dopri5::new(system, t0, y0, t_end, &options)?),
             Method::Dop853 => Box::new(dop853::Dop853::new(system, t0, y0, t_end, &options)?),
             Method::Sdirk4 => Box::new(sdirk4::Sdirk4::new(system, t0, y0, t_end, &options)),
+            Method::Radau5 => Box::new(radau5::Radau5::new(system, t0, y0, t_end, &options)),
             Method::Exact => {
                 if !system.is_time_invariant() {
                     return Err(invalid(

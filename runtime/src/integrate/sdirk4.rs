@@ -9,7 +9,42 @@
 //! iteration. For time-invariant systems the factors of `I - h gamma A` are
 //! reused over stages and steps while `h` is unchanged (the controller keeps
 //! `h` when it would grow by less than 20%). The error estimate is filtered
-//! by `(I - h gamma A)^-1` so that stiff components do not spoil it.
+//! by `(I - h gamma A)^-1` so that stiff components do not spoil it; the
+//! embedded weights are those of Hairer's `sdirk4.f` (there `E1..E4` of the
+//! stage increments, the same `b-hat`).
+//!
+//! **Stiff, driven components: why the steps are small (issue 13).** With
+//! axial modes the step count grows several-fold (HDV spin-up, Ts = 240 s,
+//! 300 s, rtol 1e-8, atol 1e-11: 18,724 steps with no axial mode, 64,523
+//! with one, 66,439 with three; `examples/sdirk_steps.rs`), and the step
+//! size settles at `h omega_1 ~ 3` for the first axial mode (~760 rad/s),
+//! not where the bending dynamics would put it. The error estimate is *not*
+//! the cause. The filter is applied with the current factors, as in
+//! `sdirk4.f`; the embedded solution is not A-stable (`R-hat(inf) = 10/3`),
+//! but filtered its error term on a free stiff oscillation falls like
+//! `40 / (3 h |lambda|)`, and, since `(b - b-hat)^T A^-1 c = 0`, it has no `O(h g')` term on a
+//! quasi-static response `g(t)`. On the Prothero-Robinson test
+//! `y' = i omega (y - g) + g'` (omega = 760, `g = sin 3.8 t`) the filtered
+//! estimate is 1.3 to 1.6 times the true local error for every `h omega` from
+//! 3 to 100 (more conservative below). What is large is the true error: the axial modes are stiff but
+//! driven (centrifugal and bending loads), and an L-stable method tracks
+//! such a forced response with an error set by its stage order `q` (Hairer &
+//! Wanner IV.15, order reduction), about `h^q g^(q+1) / omega`. SDIRK methods
+//! have stage order 1, so the local error on the axial coordinates is
+//! `O(h g'' / omega)` instead of `O(h^5)`: 9e-5 against 1.3e-8 for Radau IIA
+//! (stage order 3) at `h omega = 12` in that test. Excluding the axial
+//! coordinates from the error norm (an experiment) gives the axial-free step
+//! count (16,588) and a 6x larger axial velocity error against a DOP853
+//! reference: the estimate was honest. The
+//! fix is the method, not the controller: [`Method::Radau5`](super::Method)
+//! (`radau5.rs`) takes 6,577 / 6,391 / 6,008 steps on the same runs with the
+//! same or better accuracy on every coordinate. SDIRK4 stays for comparison
+//! and for systems whose stiff components are damped or not driven (there
+//! its filtered estimate is small and its steps follow the slow dynamics;
+//! `tests/stress.rs`, steady spin with the axial modes at equilibrium).
+//! (About 28% of its steps are rejected on the spin-up, with or without axial
+//! modes; a predictive (Gustafsson) controller, as in `radau5.rs`, could cut
+//! the rejections but not the accepted steps, which the estimate sets.)
 
 use nalgebra::{DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
