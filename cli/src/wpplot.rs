@@ -19,11 +19,13 @@ fn register_font() {
     });
 }
 
-const METHODS: [(&str, RGBColor); 5] = [
+const METHODS: [(&str, RGBColor); 7] = [
+    ("auto", RGBColor(0, 0, 0)),
     ("rk4", RGBColor(120, 120, 120)),
     ("dopri5", RGBColor(0, 90, 181)),
     ("dop853", RGBColor(200, 50, 40)),
     ("sdirk4", RGBColor(20, 140, 60)),
+    ("radau5", RGBColor(230, 150, 0)),
     ("exact", RGBColor(150, 60, 170)),
 ];
 

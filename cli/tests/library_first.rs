@@ -185,7 +185,7 @@ fn stiffness_advice_speaks_the_scene_format() {
     assert!(!o.status.success());
     let e = stderr(&o);
     assert!(e.contains("stiff"), "{e}");
-    assert!(e.contains("method = \"sdirk4\""), "{e}");
+    assert!(e.contains("method = \"radau5\""), "{e}");
     assert!(!e.contains("Method::"), "{e}");
     // The rows computed until then are kept, marked incomplete.
     let kept = std::fs::read_to_string(d.join("out.incomplete.csv")).unwrap();
@@ -206,7 +206,7 @@ fn the_default_method_survives_a_stiff_spin_up() {
     let o = kanegen(&["simulate", "stiff.toml", "-o", "out.csv"], &d);
     assert!(o.status.success(), "{}", stderr(&o));
     let e = stderr(&o);
-    assert!(e.contains("then sdirk4 from t ="), "{e}");
+    assert!(e.contains("then radau5 from t ="), "{e}");
     let csv = std::fs::read_to_string(d.join("out.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 51, "every row to t_end");
     assert!(csv.lines().last().unwrap().starts_with("5,"));

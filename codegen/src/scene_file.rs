@@ -635,7 +635,9 @@ const ROOT_KEYS: [&str; 7] = [
 ];
 
 /// The integrator names a scene may give.
-pub const METHOD_NAMES: [&str; 6] = ["auto", "rk4", "dopri5", "dop853", "sdirk4", "exact"];
+pub const METHOD_NAMES: [&str; 7] = [
+    "auto", "rk4", "dopri5", "dop853", "sdirk4", "radau5", "exact",
+];
 
 // ---------------------------------------------------------------------------
 // Validation.

@@ -647,11 +647,12 @@ fn solver_options(scene: &Scene, time_invariant: bool) -> Result<(Method, Solver
         "dopri5" => Method::Dopri5,
         "dop853" => Method::Dop853,
         "sdirk4" => Method::Sdirk4,
+        "radau5" => Method::Radau5,
         "auto" => Method::Auto,
         "exact" => {
             if !time_invariant {
                 return Err(Error::new(at(
-                    "`solve.method`: \"exact\" needs constant motion (every signal zero or constant); use method = \"sdirk4\"",
+                    "`solve.method`: \"exact\" needs constant motion (every signal zero or constant); use method = \"auto\"",
                 )));
             }
             Method::Exact
@@ -683,6 +684,7 @@ pub fn method_name(m: Method) -> &'static str {
         Method::Dopri5 => "dopri5",
         Method::Dop853 => "dop853",
         Method::Sdirk4 => "sdirk4",
+        Method::Radau5 => "radau5",
         Method::Exact => "exact",
         Method::Auto => "auto",
         _ => "other",
@@ -708,6 +710,8 @@ pub fn methods_text(segments: &[(f64, String)]) -> String {
 fn scene_advice(message: &str) -> String {
     message
         .replace("Method::Sdirk4", "method = \"sdirk4\" in [solve]")
+        .replace("Method::Radau5", "method = \"radau5\" in [solve]")
+        .replace("Method::Auto", "method = \"auto\" in [solve]")
         .replace("Method::Dop853", "method = \"dop853\" in [solve]")
         .replace("Method::Dopri5", "method = \"dopri5\" in [solve]")
         .replace("Method::Exact", "method = \"exact\" in [solve]")
@@ -929,8 +933,8 @@ mod tests {
 
     #[test]
     fn scene_advice_speaks_scene_keys() {
-        let m = scene_advice("the problem is stiff; use Method::Sdirk4");
-        assert!(m.contains("method = \"sdirk4\""), "{m}");
+        let m = scene_advice("the problem is stiff; use Method::Radau5");
+        assert!(m.contains("method = \"radau5\""), "{m}");
         assert!(!m.contains("Method::"), "{m}");
     }
 }

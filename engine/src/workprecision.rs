@@ -158,7 +158,7 @@ pub struct Reference {
     pub t_end: f64,
     /// Why the window is shorter than the scene's, if it is.
     pub cut: Option<String>,
-    /// The reference's method (`dop853`, or `sdirk4` where DOP853 detects
+    /// The reference's method (`dop853`, or `radau5` where DOP853 detects
     /// stiffness).
     pub method: &'static str,
     /// `rtol` of the reference.
@@ -300,8 +300,8 @@ fn solve_robust(p: &Prepared, rtol: f64, scale: f64) -> Result<(Run, Method), So
     match solve_once(p, &options(Method::Dop853, rtol, scale)) {
         Ok(r) => Ok((r, Method::Dop853)),
         Err(SolveError::StiffnessDetected { .. }) => {
-            solve_once(p, &options(Method::Sdirk4, rtol.max(1e-11), scale))
-                .map(|r| (r, Method::Sdirk4))
+            solve_once(p, &options(Method::Radau5, rtol.max(1e-11), scale))
+                .map(|r| (r, Method::Radau5))
         }
         Err(e) => Err(e),
     }
@@ -387,6 +387,7 @@ fn note(msg: &str) {
 /// What one case (scene, model) is run with.
 struct Plan {
     auto: Vec<f64>,
+    radau5: Vec<f64>,
     dopri5: Vec<f64>,
     dop853: Vec<f64>,
     sdirk4: Vec<f64>,
@@ -402,6 +403,7 @@ impl Plan {
         if quick {
             Plan {
                 auto: pow(5, 8),
+                radau5: pow(4, 5),
                 dopri5: pow(4, 6),
                 dop853: pow(5, 8),
                 sdirk4: pow(4, 5),
@@ -413,6 +415,7 @@ impl Plan {
         } else {
             Plan {
                 auto: pow(4, 11),
+                radau5: pow(3, 10),
                 dopri5: pow(3, 10),
                 dop853: pow(4, 11),
                 sdirk4: pow(3, 8),
@@ -633,6 +636,7 @@ fn run_case(
         (Method::Dopri5, &plan.dopri5),
         (Method::Dop853, &plan.dop853),
         (Method::Sdirk4, &plan.sdirk4),
+        (Method::Radau5, &plan.radau5),
     ] {
         let t0 = Instant::now();
         for &rtol in tols {
@@ -695,7 +699,7 @@ fn run_case(
         let pn = prepare(&s, t_end)?;
         let mut r = timed(&pn, &options(Method::Dop853, mode_rtol, scale), quick);
         if r.is_err() {
-            r = timed(&pn, &options(Method::Sdirk4, mode_rtol, scale), quick);
+            r = timed(&pn, &options(Method::Radau5, mode_rtol, scale), quick);
         }
         if let Ok((run, median, min, reps)) = r {
             res.modes.push(ModeRow {

@@ -7,6 +7,7 @@
 //! | [`Method::Dopri5`] | Dormand-Prince 5(4), adaptive, 4th-order dense output | here (after Hairer's `dopri5.f`) |
 //! | [`Method::Dop853`] | Dormand-Prince 8(5,3), adaptive, 7th-order dense output | here (after Hairer's `dop853.f`) |
 //! | [`Method::Sdirk4`] | L-stable, stiffly accurate SDIRK of order 4 (Hairer-Wanner), adaptive | here |
+//! | [`Method::Radau5`] | Radau IIA of order 5, L-stable, stage order 3, adaptive | here (after Hairer's `radau5.f`) |
 //! | [`Method::Exact`] | matrix-exponential propagator, time-invariant systems only | here (nalgebra `exp`) |
 //! | [`Method::Auto`] | Exact if time-invariant; else DOP853, switching to the stiff method when Hairer's stiffness test fires | here (the idea of DifferentialEquations.jl's `AutoTsit5(Rosenbrock23())`) |
 //!
@@ -36,6 +37,7 @@ mod dopri5;
 mod dormand_prince;
 mod exact;
 mod linalg;
+mod radau5;
 mod rk4;
 mod sdirk4;
 
@@ -63,6 +65,12 @@ pub enum Method {
     /// IV.6.5, gamma = 1/4), exploiting linearity in `y`. For stiff systems
     /// (axial modes). Dense output by cubic Hermite interpolation.
     Sdirk4,
+    /// Adaptive Radau IIA of order 5 (3 stages, stage order 3, L-stable),
+    /// after Hairer's `radau5.f`, exploiting linearity in `y`, with the
+    /// collocation polynomial as dense output. For stiff systems whose stiff
+    /// components are driven (axial modes under centrifugal load): its step
+    /// counts do not grow with the axial mode count, SDIRK4's do.
+    Radau5,
     /// The exact propagator `y(t+h) = e^{hA} y(t) + int_0^h e^{sA} b ds`,
     /// through the matrix exponential of the augmented matrix
     /// `[[A, b], [0, 0]]`. Only for systems with
@@ -74,7 +82,7 @@ pub enum Method {
     /// [`Method::Exact`] for a time-invariant system (with [`SolverOptions::h0`]
     /// as its step, as for `Exact`); otherwise [`Method::Dop853`] (fastest on
     /// the non-stiff bending dynamics), and when Hairer's stiffness test
-    /// fires, [`Method::Sdirk4`] from the last accepted step on: every step
+    /// fires, [`Method::Radau5`] from the last accepted step on: every step
     /// already taken is kept. [`Stepper::segments`] says which methods ran
     /// and from when.
     Auto,
@@ -148,7 +156,7 @@ pub struct Stats {
 pub enum SolveError {
     /// A NaN or infinity appeared in the state or the right-hand side.
     #[error(
-        "non-finite value (NaN or inf) at t = {time} after {steps} steps; remedy: check the system's parameters and motion at that time (a profile outside its table, a division by zero), or, for an explicit method, reduce the step / use Method::Sdirk4"
+        "non-finite value (NaN or inf) at t = {time} after {steps} steps; remedy: check the system's parameters and motion at that time (a profile outside its table, a division by zero), or, for an explicit method, reduce the step / use Method::Radau5"
     )]
     NonFinite {
         /// Time at which the non-finite value appeared.
@@ -158,7 +166,7 @@ pub enum SolveError {
     },
     /// The step size fell below what double precision can resolve.
     #[error(
-        "step size underflow at t = {time} (h = {step:e}); remedy: the solution or the motion may be discontinuous or singular there; loosen rtol/atol, or use Method::Sdirk4 if the system is stiff"
+        "step size underflow at t = {time} (h = {step:e}); remedy: the solution or the motion may be discontinuous or singular there; loosen rtol/atol, or use Method::Radau5 if the system is stiff"
     )]
     StepUnderflow {
         /// Time reached.
@@ -169,7 +177,7 @@ pub enum SolveError {
     /// An RK4 step above the explicit stability limit `2.785 / rho`, with
     /// `rho` from [`FirstOrderSystem::spectral_radius_bound`].
     #[error(
-        "rk4 step {step:e} exceeds the explicit stability limit {limit:e} at t = {time} (2.785 / spectral radius bound); remedy: use a step below the limit, or Method::Sdirk4 / Method::Exact for stiff systems"
+        "rk4 step {step:e} exceeds the explicit stability limit {limit:e} at t = {time} (2.785 / spectral radius bound); remedy: use a step below the limit, or Method::Radau5 / Method::Exact for stiff systems"
     )]
     ExplicitStabilityLimit {
         /// Time reached.
@@ -181,7 +189,7 @@ pub enum SolveError {
     },
     /// The step budget ran out.
     #[error(
-        "maximum number of steps ({steps}) reached at t = {time}; remedy: raise SolverOptions::max_steps, loosen tolerances, or use Method::Sdirk4 if the system is stiff"
+        "maximum number of steps ({steps}) reached at t = {time}; remedy: raise SolverOptions::max_steps, loosen tolerances, or use Method::Radau5 if the system is stiff"
     )]
     MaxSteps {
         /// Time reached.
@@ -191,7 +199,7 @@ pub enum SolveError {
     },
     /// The explicit method detected stiffness and gave up.
     #[error(
-        "the problem is stiff at t = {time} (detected after {steps} steps); remedy: use Method::Sdirk4, or Method::Exact for a time-invariant system"
+        "the problem is stiff at t = {time} (detected after {steps} steps); remedy: use Method::Radau5 (or Method::Auto, which switches to it), or Method::Exact for a time-invariant system"
     )]
     StiffnessDetected {
         /// Time reached.
@@ -446,7 +454,7 @@ where
         }
         let adaptive = matches!(
             options.method,
-            Method::Dopri5 | Method::Dop853 | Method::Sdirk4 | Method::Auto
+            Method::Dopri5 | Method::Dop853 | Method::Sdirk4 | Method::Radau5 | Method::Auto
         );
         if adaptive {
             let rtol_ok = options.rtol > 0.0 && options.rtol.is_finite();
@@ -487,10 +495,11 @@ where
             Method::Dopri5 => Box::new(dopri5::Dopri5::new(system, t0, y0, t_end, &options)?),
             Method::Dop853 => Box::new(dop853::Dop853::new(system, t0, y0, t_end, &options)?),
             Method::Sdirk4 => Box::new(sdirk4::Sdirk4::new(system, t0, y0, t_end, &options)),
+            Method::Radau5 => Box::new(radau5::Radau5::new(system, t0, y0, t_end, &options)),
             Method::Exact => {
                 if !system.is_time_invariant() {
                     return Err(invalid(
-                        "Method::Exact needs a time-invariant system (constant motion); use Method::Sdirk4",
+                        "Method::Exact needs a time-invariant system (constant motion); use Method::Radau5 (or Method::Auto)",
                     ));
                 }
                 if let Some(h0) = options.h0
@@ -550,18 +559,20 @@ where
         self.stats.steps += 1;
         let accepted = match self.kernel.step(self.system, limit, &mut self.stats) {
             Err(SolveError::StiffnessDetected { .. })
-                if self.options.method == Method::Auto && self.method() != Method::Sdirk4 =>
+                if self.options.method == Method::Auto && self.method() != Method::Radau5 =>
             {
                 // The explicit kernel stopped at its last accepted step
                 // (outputs up to it are served): continue from there with
-                // the stiff method.
+                // Radau IIA, whose stage order 3 tracks the quasi-static
+                // response of the stiff axial modes at steps set by the
+                // bending dynamics (see `radau5.rs` for why not SDIRK4).
                 let (t, y) = (self.kernel.t(), self.kernel.y().clone());
                 let remaining = SolverOptions {
-                    method: Method::Sdirk4,
+                    method: Method::Radau5,
                     h0: None,
                     ..self.options
                 };
-                self.kernel = Box::new(sdirk4::Sdirk4::new(
+                self.kernel = Box::new(radau5::Radau5::new(
                     self.system,
                     t,
                     &y,
@@ -569,7 +580,7 @@ where
                     &remaining,
                 ));
                 self.stats.rhs_evals += 1;
-                self.segments.push((t, Method::Sdirk4));
+                self.segments.push((t, Method::Radau5));
                 self.kernel.step(self.system, limit, &mut self.stats)?
             }
             other => other?,
