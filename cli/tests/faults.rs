@@ -25,7 +25,7 @@ fn rk4_above_its_stability_limit_keeps_rows_in_an_incomplete_file() {
     // The axial mode (~760 rad/s) bounds RK4's step at 2.785/760 = 3.7e-3 s.
     std::fs::write(
         &scene,
-        scene_with(&[("method = \"sdirk4\"", "method = \"rk4\"\nstep = 0.01")]),
+        scene_with(&[("method = \"auto\"", "method = \"rk4\"\nstep = 0.01")]),
     )
     .unwrap();
     let out = dir.join("out.csv");

@@ -130,3 +130,114 @@ fn radau5_matches_dop853_with_an_axial_mode() {
     );
     assert!(radau < 1e-8, "{radau:e}");
 }
+
+/// `Method::Auto` (the default; issue 13): it never fails where a stiff
+/// method succeeds, and it says which methods ran. Three cases of the same
+/// spin-up: stiff throughout (3 axial modes over 30 s: the spectral radius
+/// bound times the span exceeds `AUTO_STIFF_AT_START`, so Radau5 from the
+/// start) and not stiff (no axial mode: DOP853 throughout). The switch is
+/// `auto_switches_when_the_stiffness_test_fires`. Each agrees with DOP853 at rtol 1e-12 over the first 3 s to
+/// 1e-7 of the 0.1 m peak (10 rtol: the runs are tolerance-controlled).
+#[test]
+fn auto_picks_and_switches_methods() {
+    use kanegen_runtime::integrate::{AUTO_STIFF_AT_START, Stepper};
+    for (axial, t_end, expect) in [
+        (3usize, 30.0, vec![Method::Radau5]),
+        (0, 30.0, vec![Method::Dop853]),
+    ] {
+        let sys = system(axial);
+        let y0 = initial(&sys);
+        let rho =
+            kanegen_runtime::system::FirstOrderSystem::spectral_radius_bound(&sys, 0.0).unwrap();
+        let mut stepper =
+            Stepper::new(&sys, 0.0, &y0, t_end, options(Method::Auto, 1e-8, 1e-10)).unwrap();
+        while stepper.t() < t_end {
+            stepper.step().unwrap();
+        }
+        let ran: Vec<Method> = stepper.segments().iter().map(|s| s.1).collect();
+        assert_eq!(
+            ran,
+            expect,
+            "{axial} axial modes: rho T = {:.3e} (threshold {AUTO_STIFF_AT_START:.0e}), segments {:?}",
+            rho * t_end,
+            stepper.segments()
+        );
+        let times: Vec<f64> = (0..=300).map(|k| 0.01 * f64::from(k)).collect();
+        let a = solve(&sys, 0.0, &y0, &times, &options(Method::Auto, 1e-8, 1e-10)).unwrap();
+        let b = solve(
+            &sys,
+            0.0,
+            &y0,
+            &times,
+            &options(Method::Dop853, 1e-12, 1e-14),
+        )
+        .unwrap();
+        let k = sys
+            .output_names()
+            .iter()
+            .position(|n| *n == "tip_u2")
+            .unwrap();
+        let mut out_a = vec![0.0; sys.output_names().len()];
+        let mut out_b = out_a.clone();
+        let mut err: f64 = 0.0;
+        for (ya, yb) in a.states.iter().zip(&b.states) {
+            sys.outputs_inplace(ya, &mut out_a);
+            sys.outputs_inplace(yb, &mut out_b);
+            err = err.max((out_a[k] - out_b[k]).abs());
+        }
+        assert!(err <= 1e-7 * 0.1, "{axial} axial modes: error {err:e}");
+    }
+}
+
+/// The spin-up from rest with 3 axial modes over 10 s: below
+/// `AUTO_STIFF_AT_START` (rho T = 3.9e4), so `auto` starts with DOP853,
+/// whose steps the axial modes then limit by stability until Hairer's
+/// stiffness test fires (near t = 7.8 s); Radau5 takes over from the last
+/// accepted step. The result agrees with DOP853 at rtol 1e-12 to 1e-7 of
+/// the peak tip deflection (10 rtol of a tolerance-controlled run).
+#[test]
+fn auto_switches_when_the_stiffness_test_fires() {
+    use kanegen_runtime::integrate::Stepper;
+    let sys = system(3);
+    let y0 = DVector::zeros(2 * sys.coordinate_count());
+    let t_end = 10.0;
+    let mut stepper =
+        Stepper::new(&sys, 0.0, &y0, t_end, options(Method::Auto, 1e-8, 1e-10)).unwrap();
+    while stepper.t() < t_end {
+        stepper.step().unwrap();
+    }
+    let ran: Vec<Method> = stepper.segments().iter().map(|s| s.1).collect();
+    assert_eq!(
+        ran,
+        [Method::Dop853, Method::Radau5],
+        "{:?}",
+        stepper.segments()
+    );
+    let switch = stepper.segments()[1].0;
+    assert!(switch > 1.0 && switch < t_end, "{switch}");
+    let times: Vec<f64> = (0..=100).map(|k| 0.1 * f64::from(k)).collect();
+    let a = solve(&sys, 0.0, &y0, &times, &options(Method::Auto, 1e-8, 1e-10)).unwrap();
+    let b = solve(
+        &sys,
+        0.0,
+        &y0,
+        &times,
+        &options(Method::Dop853, 1e-12, 1e-14),
+    )
+    .unwrap();
+    let k = sys
+        .output_names()
+        .iter()
+        .position(|n| *n == "tip_u2")
+        .unwrap();
+    let mut out_a = vec![0.0; sys.output_names().len()];
+    let mut out_b = out_a.clone();
+    let (mut err, mut peak): (f64, f64) = (0.0, 0.0);
+    for (ya, yb) in a.states.iter().zip(&b.states) {
+        sys.outputs_inplace(ya, &mut out_a);
+        sys.outputs_inplace(yb, &mut out_b);
+        err = err.max((out_a[k] - out_b[k]).abs());
+        peak = peak.max(out_b[k].abs());
+    }
+    assert!(err <= 1e-7 * peak, "error {err:e}, peak {peak:e}");
+}

@@ -45,6 +45,14 @@ use nalgebra::{DefaultAllocator, Dim, OVector, allocator::Allocator};
 
 use crate::system::FirstOrderSystem;
 
+/// [`Method::Auto`] starts with [`Method::Radau5`] when the Jacobian's
+/// spectral radius bound times the time span exceeds this: DOP853's
+/// stability region (|h lambda| <= ~6) would then need more than ~8,000
+/// steps for stability alone, well above what Radau IIA takes on these
+/// problems (hundreds to a few thousand steps set by the bending dynamics,
+/// `tests/stiff_steps.rs`).
+pub const AUTO_STIFF_AT_START: f64 = 5e4;
+
 /// The integration method.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
@@ -82,7 +90,9 @@ pub enum Method {
     /// [`Method::Exact`] for a time-invariant system (with [`SolverOptions::h0`]
     /// as its step, as for `Exact`); otherwise [`Method::Dop853`] (fastest on
     /// the non-stiff bending dynamics), and when Hairer's stiffness test
-    /// fires, [`Method::Radau5`] from the last accepted step on: every step
+    /// fires, [`Method::Radau5`] from the last accepted step on (or from the
+    /// start, when the spectral radius bound says the run is stiff
+    /// throughout, see [`AUTO_STIFF_AT_START`]): every step
     /// already taken is kept. [`Stepper::segments`] says which methods ran
     /// and from when.
     Auto,
@@ -476,10 +486,16 @@ where
                 return Err(invalid(format!("h_max = {h} must be positive")));
             }
         }
-        // Auto: exact for time-invariant systems, else explicit first.
+        // Auto: exact for time-invariant systems; implicit from the start
+        // when stability alone would cost an explicit method more steps
+        // than the stiff one needs (a stiffness the test would find only
+        // after thousands of tiny steps); else explicit first.
         let first = match options.method {
             Method::Auto if system.is_time_invariant() => Method::Exact,
-            Method::Auto => Method::Dop853,
+            Method::Auto => match system.spectral_radius_bound(t0) {
+                Some(rho) if rho * (t_end - t0) > AUTO_STIFF_AT_START => Method::Radau5,
+                _ => Method::Dop853,
+            },
             m => m,
         };
         let kernel: Box<dyn Kernel<S> + 'a> = match first {
