@@ -30,6 +30,16 @@ where
         false
     }
 
+    /// Whether `f` is affine in `y`, `f(t, y) = A(t) y + b(t)` with
+    /// `A(t)` = [`FirstOrderSystem::jacobian_inplace`] and `b(t) = f(t, 0)`:
+    /// true of every linearized model here. Exponential integrators
+    /// (`integrate::Method::Magnus4`) integrate
+    /// exactly this form and refuse a system that returns `false` (a later
+    /// nonlinear model must).
+    fn is_affine(&self) -> bool {
+        true
+    }
+
     /// An upper bound on the magnitude of the eigenvalues of the Jacobian at
     /// `t` (the fastest mode's frequency), for explicit stability checks.
     fn spectral_radius_bound(&self, t: f64) -> Option<f64> {

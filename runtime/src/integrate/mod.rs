@@ -8,6 +8,7 @@
 //! | [`Method::Dop853`] | Dormand-Prince 8(5,3), adaptive, 7th-order dense output | here (after Hairer's `dop853.f`) |
 //! | [`Method::Sdirk4`] | L-stable, stiffly accurate SDIRK of order 4 (Hairer-Wanner), adaptive | here |
 //! | [`Method::Exact`] | matrix-exponential propagator, time-invariant systems only | here (nalgebra `exp`) |
+//! | [`Method::Magnus4`] | commutator-free Magnus method of order 4 for `y' = A(t) y + b(t)`, adaptive (step doubling), exact exponentials: the step does not see stiff modes | here (after Blanes-Moan / Alvermann-Fehske CF4; `magnus.rs` says why) |
 //!
 //! **Why everything is here.** `differential-equations` 0.7.0 was evaluated
 //! and, for a while, used for the explicit Dormand-Prince methods. Its step
@@ -35,6 +36,7 @@ mod dopri5;
 mod dormand_prince;
 mod exact;
 mod linalg;
+mod magnus;
 mod rk4;
 mod sdirk4;
 
@@ -69,6 +71,20 @@ pub enum Method {
     /// output time to output time; the propagator is recomputed only when the
     /// interval changes.
     Exact,
+    /// Adaptive 4th-order commutator-free Magnus method (CF4, two Gauss
+    /// points: `exp(h (a2 Ã1 + a1 Ã2)) exp(h (a1 Ã1 + a2 Ã2))`) on the
+    /// augmented `z = [y; 1]`, `Ã = [[A(t), b(t)], [0, 0]]`, so the forcing
+    /// is exact too. Every factor is an exact matrix exponential (Padé 13
+    /// scaling and squaring), so stiff modes cost nothing: the step is set
+    /// by how fast `A(t)` and `b(t)` change, not by the fastest frequency,
+    /// and a time-invariant system is propagated exactly at any step. Error
+    /// control by step doubling (6 exponentials per step, counted in
+    /// [`Stats::factorizations`]); dense output by a CF4 sub-step from the
+    /// step start or midpoint, 4th-order. Only for affine systems
+    /// ([`FirstOrderSystem::is_affine`]); others are refused with
+    /// [`SolveError::InvalidInput`]. On non-stiff problems an explicit
+    /// method (DOP853) is usually cheaper.
+    Magnus4,
 }
 
 /// Solver settings. Construct with [`Default`] and set fields.
@@ -128,7 +144,7 @@ pub struct Stats {
     pub rhs_evals: usize,
     /// Evaluations of [`FirstOrderSystem::jacobian_inplace`].
     pub jacobian_evals: usize,
-    /// LU factorizations (SDIRK) or matrix exponentials (Exact).
+    /// LU factorizations (SDIRK) or matrix exponentials (Exact, Magnus4).
     pub factorizations: usize,
 }
 
@@ -435,7 +451,7 @@ where
         }
         let adaptive = matches!(
             options.method,
-            Method::Dopri5 | Method::Dop853 | Method::Sdirk4
+            Method::Dopri5 | Method::Dop853 | Method::Sdirk4 | Method::Magnus4
         );
         if adaptive {
             let rtol_ok = options.rtol > 0.0 && options.rtol.is_finite();
@@ -469,6 +485,14 @@ where
             Method::Dopri5 => Box::new(dopri5::Dopri5::new(system, t0, y0, t_end, &options)?),
             Method::Dop853 => Box::new(dop853::Dop853::new(system, t0, y0, t_end, &options)?),
             Method::Sdirk4 => Box::new(sdirk4::Sdirk4::new(system, t0, y0, t_end, &options)),
+            Method::Magnus4 => {
+                if !system.is_affine() {
+                    return Err(invalid(
+                        "Method::Magnus4 integrates only affine systems y' = A(t) y + b(t) (an exponential method needs the exact linear form), and this system reports is_affine() == false; use Method::Dop853 or Method::Dopri5",
+                    ));
+                }
+                Box::new(magnus::Magnus4::new(system, t0, y0, t_end, &options))
+            }
             Method::Exact => {
                 if !system.is_time_invariant() {
                     return Err(invalid(
