@@ -49,6 +49,8 @@ fn step_loop_does_not_allocate() {
         Method::Dopri5,
         Method::Dop853,
         Method::Sdirk4,
+        // Exponentials on workspace preallocated at setup (magnus.rs).
+        Method::Magnus4,
     ] {
         let mut s = Stepper::new(&Sys, 0.0, &y0, 5.0, SolverOptions::with_method(method)).unwrap();
         let mut out = y0;

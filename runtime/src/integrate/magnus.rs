@@ -1,68 +1,82 @@
 //! A 4th-order commutator-free Magnus integrator for affine systems
 //! `y' = A(t) y + b(t)`, with exact small-matrix exponentials.
 //!
-//! **The method.** The state is augmented to `z = [y; 1]`, which obeys the
-//! homogeneous `z' = Ã(t) z` with `Ã = [[A, b], [0, 0]]` (`A` the Jacobian,
-//! `b = f(t, 0)`), so the forcing is propagated as exactly as the rest. One
-//! step is the commutator-free Magnus method CF4 (Blanes & Moan 2006;
-//! Alvermann & Fehske 2011, "CF4:2") with the two Gauss-Legendre points
-//! `t + c_{1,2} h`, `c_{1,2} = 1/2 -+ sqrt(3)/6`:
+//! **The method.** One step is the commutator-free Magnus method CF4
+//! (Blanes & Moan 2006; Alvermann & Fehske 2011, "CF4:2") with the two
+//! Gauss-Legendre points `t + c_{1,2} h`, `c_{1,2} = 1/2 -+ sqrt(3)/6`:
 //!
 //! ```text
 //! z(t + h) = exp(h (a2 Ã1 + a1 Ã2)) exp(h (a1 Ã1 + a2 Ã2)) z(t),
 //! a1 = 1/4 + sqrt(3)/6, a2 = 1/4 - sqrt(3)/6,
 //! ```
 //!
-//! the right factor applied first: it weights the earlier Gauss point
-//! `Ã1` more (the reverse order is only 2nd-order accurate;
-//! `tests/magnus.rs` checks the order). For a time-invariant system the
-//! product is `exp(h Ã)`, the exact propagator, for any `h`; for a
-//! time-varying one the error is `O(h^5)` per step with constants set by
-//! `Ã'` and commutators of `Ã` with it, not by `|h Ã|`, so stiff axial modes
-//! (6800 rad/s, `|h A| ~ 1e3` and more) do not limit the step.
+//! the right factor applied first: it weights the earlier Gauss point more
+//! (the reverse order is 2nd order only: measured 2.0 against 4.0 with
+//! `tests/magnus.rs`'s order test). The generator is augmented so that the
+//! forcing is exact too: not just `[[A, b], [0, 0]]` on `[y; 1]`, but a
+//! cubic forcing polynomial in the step (see [`Cf4`]), which keeps the
+//! quasi-static response of stiff modes accurate. For a time-invariant
+//! system the step is the exact propagator, for any `h`.
+//!
+//! **What stiffness costs.** The local error is `O(h^5)` with constants set
+//! by how fast `A(t)` and `b(t)` change, so stiff modes (the axial ones,
+//! 760-6800 rad/s, `|h A| ~ 1e3`) cost nothing as long as their part of
+//! `A` is constant and only the forcing varies: HDV spin-up with `A` frozen,
+//! 75 steps without axial modes and 72 with 3. When `A(t)` itself couples a
+//! stiff mode to the slow ones through time-varying terms (Coriolis `w3`,
+//! Euler `dw3` coupling of axial and chordwise fields), each CF4 factor
+//! freezes that coupling, the stiff mode's equilibrium moves in jumps and
+//! the stiff error is first order: the real HDV spin-up takes 1079 steps
+//! without and 4339 with 3 axial modes (SDIRK4: 3627 and 20035). A method
+//! free of this would treat the time-varying part of `A` like the forcing
+//! (exponential Rosenbrock or collocation methods on a frozen `A`).
 //!
 //! **Error control: step doubling.** Each step of size `h` is taken as two
 //! CF4 steps of `h/2` (the solution kept) and once as one CF4 step of `h`;
-//! `(z_{h/2,h/2} - z_h) / 15` (Richardson: `2^4 - 1`) estimates the local
+//! `(y_{h/2,h/2} - y_h) / 15` (Richardson: `2^4 - 1`) estimates the local
 //! error of the kept solution, controlled in the weighted RMS norm of the
 //! other adaptive methods with `fac = 0.9 err^{-1/5}` in `[0.2, 5]` (no
-//! growth right after a rejection). Why not an embedded estimate: every
-//! formula built on the same two Gauss samples (the 2nd-order
-//! `exp(h (Ã1 + Ã2) / 2)`, or the 4th-order Magnus method with its
-//! commutator) shares CF4's quadrature error and is blind to it (for a
-//! scalar or commuting `A(t)` the two 4th-order formulas are identical),
-//! and the exponential midpoint rule `exp(h Ã(t + h/2))` is only 2nd
-//! order, so its `O(h^3)` estimate would control a 2nd-order error and
-//! force far smaller steps. Step doubling samples six distinct times and
-//! estimates the true 4th-order error, for 6 exponentials per step; for
-//! the same accepted error an embedded pair would need about 5.2 per unit
-//! of the doubled step's length (its steps `16^{1/5}` times shorter), so
-//! the robustness costs about 15%. No local extrapolation: the Richardson
-//! combination is not exact for time-invariant systems in floating point
-//! and its stability for large `|h Ã|` is not that of the exponentials.
+//! growth right after a rejection), `h0` and `h_max` honoured. Why not an
+//! embedded estimate: every formula built on the same two Gauss samples
+//! (the 2nd-order `exp(h (Ã1 + Ã2) / 2)`, or the 4th-order Magnus method
+//! with its commutator) shares CF4's quadrature error and is blind to it
+//! (for a scalar or commuting `A(t)` the two 4th-order formulas are
+//! identical), and the exponential midpoint rule `exp(h Ã(t + h/2))` is
+//! only 2nd order, so its `O(h^3)` estimate would control a 2nd-order error
+//! and force far smaller steps. Step doubling samples distinct times and
+//! estimates the true 4th-order error, for 6 exponentials per step; for the
+//! same accepted error an embedded pair would need about 5.2 per unit of
+//! the doubled step's length (its steps `16^{1/5}` times shorter), so the
+//! robustness costs about 15%. No local extrapolation: the Richardson
+//! combination is not exact for time-invariant systems in floating point,
+//! and for large `|h Ã|` it lacks the exponentials' stability.
 //!
 //! **Dense output.** At an output time `t` inside the last step, one CF4
-//! step from the nearer stored point before it (the step start or the
-//! step's midpoint, kept from the doubled step) to `t`: length at most
+//! step from the nearer stored point before it (the step start, or the
+//! step's midpoint kept from the doubled step) to `t`: of length at most
 //! `h/2`, so its error is at most that of a half step, the method's order
-//! and the step-end accuracy; exact for time-invariant systems. It costs
-//! two system samples and two exponentials per output time.
+//! and the step-end accuracy (measured equal in `tests/magnus.rs`), and
+//! exact for time-invariant systems. It costs four samples of `b`, two of
+//! `A` and two exponentials per output time (a Hermite cubic would be
+//! free but only 3rd order, and wrong for a stiff mode within the step).
 //!
 //! **Matrix exponentials.** nalgebra's `exp` is the right algorithm (Al-Mohy
 //! & Higham 2009 scaling and squaring with Padé approximants, scipy's
-//! `expm`), but it allocates every temporary and its products call
-//! `matrixmultiply`, which allocates packing buffers. [`Expm`] is the same
-//! algorithm restricted to Padé degree 13 on preallocated storage: the
-//! scaling `s` from `d_p = |A^p|_1^{1/p}` (`p = 4, 6`, exact, with upper
-//! bounds for `p = 8, 10`) rather than `|A|_1` (Higham 2005), plus the
-//! `ell` correction. The distinction matters here: in first-order form
-//! `A = [[0, I], [-K, -G]]`, `|A|_1 ~ omega^2` while the spectral radius is
-//! `omega`; Higham 2005 would square ~12 times more often for the axial
-//! modes (`omega^2 ~ 5e7`), losing digits, while `d_4 = d_6 = omega` for an
-//! undamped oscillator. `tests/magnus.rs` checks it against the closed-form
-//! exponential of an oscillator at `|h A| ~ 1e3` and against nalgebra.
+//! `expm`) and accurate here (to 1.4e-13 on an oscillator at
+//! `|h omega| = 3400`, like ours), but it allocates every temporary and its
+//! products call `matrixmultiply`, which allocates packing buffers. [`Expm`]
+//! is the same algorithm restricted to Padé degree 13 on preallocated
+//! storage: the scaling `s` from `d_p = |A^p|_1^{1/p}` (`p = 4, 6` exact,
+//! upper bounds for `p = 8, 10`) rather than `|A|_1` (Higham 2005), plus
+//! the `ell` correction for non-normal matrices. The distinction matters
+//! here: in first-order form `A = [[0, I], [-K, -G]]`, `|A|_1 ~ omega^2`
+//! while the spectral radius is `omega`; Higham 2005 would square ~12 more
+//! times for the axial modes (`omega^2 ~ 5e7`), losing digits, while
+//! `d_4 = d_6 = omega` for an undamped oscillator. The unit tests below
+//! check it against the closed-form exponential of an oscillator at
+//! `omega = 6800` rad/s, `h` up to 0.5 s, and against nalgebra.
 //!
-//! The augmented matrices are `DMatrix` (size `n + 1` does not fit the
+//! The augmented matrices are `DMatrix` (size `n + 4` does not fit the
 //! `Const<N>` state types without spreading `DimAdd` bounds); all of them
 //! are allocated once at setup, so stepping and dense output do not
 //! allocate (`tests/no_alloc.rs`).
@@ -79,19 +93,47 @@ const C2: f64 = 0.5 + SQRT3_6;
 const A1: f64 = 0.25 + SQRT3_6;
 const A2: f64 = 0.25 - SQRT3_6;
 
-/// Augmented generators at the two Gauss points, and the scratch for one
-/// CF4 step (separate from the kernel's states so both can be borrowed).
+/// Degree of the forcing polynomial, and the extra rows of the augmentation.
+const DEG: usize = 3;
+const W: usize = DEG + 1;
+/// Interpolation nodes of the forcing, in units of the step: the ends and
+/// the Gauss points (sampled anyway for `A`).
+const NODES: [f64; W] = [0.0, C1, C2, 1.0];
+
+/// Scratch for one CF4 step (separate from the kernel's states so both can
+/// be borrowed).
+///
+/// The generator is augmented with the forcing polynomial: over a step
+/// `[t, t + h]`, `b(t + tau) ~ p(tau) = sum_k m_k (tau/h)^k` (the cubic
+/// through `b` at `t`, the Gauss points and `t + h`), and
+/// `z = [y; w]`, `w_k = (tau/h)^k`, obeys `z' = [[A(t + tau), M], [0, N]] z`
+/// with `N_{k,k-1} = k / h`, `w(0) = e_0`. The `w` block is time-invariant,
+/// so CF4 propagates it exactly, and for a time-invariant `A` the step is
+/// the exact solution with forcing `p` (exponential integration with exact
+/// `phi` functions). This is what keeps stiff components accurate: with `b`
+/// frozen at Gauss-point combinations inside each factor (the plain
+/// augmentation `[[A, b], [0, 0]]`) a stiff mode's quasi-static response
+/// `-A^-1 b` comes out as `b` at `t + 5h/6` instead of `t + h`, a
+/// first-order error that made the HDV spin-up with 3 axial modes take 13x
+/// the steps of the run without them. With `p` through `b(t + h)` that
+/// error is the interpolation error, `O(h^4)` times `|A^-1|`.
 struct Cf4<D: nalgebra::Dim>
 where
     DefaultAllocator: Allocator<D> + Allocator<D, D>,
 {
     jac: OMatrix<f64, D, D>,
-    b: OVector<f64, D>,
     zero: OVector<f64, D>,
-    g1: DMatrix<f64>,
-    g2: DMatrix<f64>,
+    /// `b` at the nodes.
+    b: [OVector<f64, D>; W],
+    /// Inverse Vandermonde matrix of the nodes: `m_k = sum_j vinv[k][j] b_j`.
+    vinv: [[f64; W]; W],
+    /// `A` at the two Gauss points (`n x n`).
+    a1: DMatrix<f64>,
+    a2: DMatrix<f64>,
+    /// The `(n + W)`-square exponent, its exponential, the augmented states.
     m: DMatrix<f64>,
     e: DMatrix<f64>,
+    z: DVector<f64>,
     tmp: DVector<f64>,
     expm: Expm,
 }
@@ -103,69 +145,112 @@ where
     fn new(dim: D) -> Self {
         let n = dim.value();
         let zero = OVector::<f64, D>::zeros_generic(dim, nalgebra::U1);
+        let vander = nalgebra::SMatrix::<f64, W, W>::from_fn(|i, k| NODES[i].powi(k as i32));
+        let inv = vander.try_inverse().expect("distinct nodes");
+        let vinv = std::array::from_fn(|k| std::array::from_fn(|j| inv[(k, j)]));
         Cf4 {
             jac: OMatrix::<f64, D, D>::zeros_generic(dim, dim),
-            b: zero.clone(),
+            b: std::array::from_fn(|_| zero.clone()),
             zero,
-            g1: DMatrix::zeros(n + 1, n + 1),
-            g2: DMatrix::zeros(n + 1, n + 1),
-            m: DMatrix::zeros(n + 1, n + 1),
-            e: DMatrix::zeros(n + 1, n + 1),
-            tmp: DVector::zeros(n + 1),
-            expm: Expm::new(n + 1),
+            vinv,
+            a1: DMatrix::zeros(n, n),
+            a2: DMatrix::zeros(n, n),
+            m: DMatrix::zeros(n + W, n + W),
+            e: DMatrix::zeros(n + W, n + W),
+            z: DVector::zeros(n + W),
+            tmp: DVector::zeros(n + W),
+            expm: Expm::new(n + W),
         }
     }
 
-    /// `g = [[A(t), b(t)], [0, 0]]`.
+    /// `b(t)` into `self.b[node]`, and if `jac_into` is given `A(t)` into it.
     fn sample<S: FirstOrderSystem<Dim = D>>(
         &mut self,
         sys: &S,
         t: f64,
-        second: bool,
+        node: usize,
+        jac: Option<bool>,
         stats: &mut Stats,
     ) -> Result<(), SolveError> {
-        sys.jacobian_inplace(t, &mut self.jac);
-        sys.rhs_inplace(t, &self.zero, &mut self.b);
-        stats.jacobian_evals += 1;
+        sys.rhs_inplace(t, &self.zero, &mut self.b[node]);
         stats.rhs_evals += 1;
-        let g = if second { &mut self.g2 } else { &mut self.g1 };
-        let n = self.b.len();
-        for j in 0..n {
-            for i in 0..n {
-                g[(i, j)] = self.jac[(i, j)];
+        let mut finite = self.b[node].iter().all(|v| v.is_finite());
+        if let Some(second) = jac {
+            sys.jacobian_inplace(t, &mut self.jac);
+            stats.jacobian_evals += 1;
+            let a = if second { &mut self.a2 } else { &mut self.a1 };
+            let n = self.zero.len();
+            for j in 0..n {
+                for i in 0..n {
+                    a[(i, j)] = self.jac[(i, j)];
+                }
             }
+            finite &= a.iter().all(|v| v.is_finite());
         }
-        for i in 0..n {
-            g[(i, n)] = self.b[i];
-        }
-        if g.iter().any(|v| !v.is_finite()) {
-            return Err(SolveError::NonFinite {
+        if finite {
+            Ok(())
+        } else {
+            Err(SolveError::NonFinite {
                 time: t,
                 steps: stats.steps,
-            });
+            })
         }
-        Ok(())
     }
 
-    /// One CF4 step: `z_out = z(t + h)` from `z_in = z(t)`.
+    /// `m = [[h (wa A1 + wb A2), (h/2) M], [0, (h/2) N]]` for one factor.
+    fn exponent(&mut self, h: f64, wa: f64, wb: f64) {
+        let n = self.zero.len();
+        self.m.fill(0.0);
+        for j in 0..n {
+            for i in 0..n {
+                self.m[(i, j)] = h * (wa * self.a1[(i, j)] + wb * self.a2[(i, j)]);
+            }
+        }
+        for k in 0..W {
+            for i in 0..n {
+                let mut c = 0.0;
+                for j in 0..W {
+                    c += self.vinv[k][j] * self.b[j][i];
+                }
+                self.m[(i, n + k)] = 0.5 * h * c;
+            }
+        }
+        for k in 1..W {
+            self.m[(n + k, n + k - 1)] = 0.5 * k as f64;
+        }
+    }
+
+    /// One CF4 step of `h` from `(t, y_in)` to `y_out`.
     fn step<S: FirstOrderSystem<Dim = D>>(
         &mut self,
         sys: &S,
         t: f64,
         h: f64,
-        z_in: &DVector<f64>,
-        z_out: &mut DVector<f64>,
+        y_in: &OVector<f64, D>,
+        y_out: &mut OVector<f64, D>,
         stats: &mut Stats,
     ) -> Result<(), SolveError> {
-        self.sample(sys, t + C1 * h, false, stats)?;
-        self.sample(sys, t + C2 * h, true, stats)?;
-        combine(&mut self.m, h * A1, &self.g1, h * A2, &self.g2);
+        self.sample(sys, t, 0, None, stats)?;
+        self.sample(sys, t + C1 * h, 1, Some(false), stats)?;
+        self.sample(sys, t + C2 * h, 2, Some(true), stats)?;
+        self.sample(sys, t + h, 3, None, stats)?;
+        let n = y_in.len();
+        self.z.fill(0.0);
+        for i in 0..n {
+            self.z[i] = y_in[i];
+        }
+        self.z[n] = 1.0;
+        // The right factor first: it weights the earlier Gauss point more.
+        self.exponent(h, A1, A2);
         self.expm.exp(&self.m, &mut self.e);
-        matvec(&self.e, z_in, &mut self.tmp);
-        combine(&mut self.m, h * A2, &self.g1, h * A1, &self.g2);
+        matvec(&self.e, &self.z, &mut self.tmp);
+        self.exponent(h, A2, A1);
         self.expm.exp(&self.m, &mut self.e);
-        matvec(&self.e, &self.tmp, z_out);
+        matvec(&self.e, &self.tmp, &mut self.z);
         stats.factorizations += 2;
+        for i in 0..n {
+            y_out[i] = self.z[i];
+        }
         Ok(())
     }
 }
@@ -181,18 +266,15 @@ where
     t: f64,
     t_prev: f64,
     y: OVector<f64, D>,
-    y_new: OVector<f64, D>,
-    err: OVector<f64, D>,
-    /// `[y; 1]` at `t`.
-    z0: DVector<f64>,
     /// The last accepted step's start and midpoint (dense output).
-    z_prev: DVector<f64>,
-    z_mid: DVector<f64>,
+    y_prev: OVector<f64, D>,
+    y_mid: OVector<f64, D>,
     t_mid: f64,
     /// The attempt: midpoint and end by two half steps, end by one step.
-    try_mid: DVector<f64>,
-    try_end: DVector<f64>,
-    z_full: DVector<f64>,
+    try_mid: OVector<f64, D>,
+    try_end: OVector<f64, D>,
+    y_full: OVector<f64, D>,
+    err: OVector<f64, D>,
     cf4: Cf4<D>,
     rejected_last: bool,
 }
@@ -212,7 +294,6 @@ where
         S: FirstOrderSystem<Dim = D>,
     {
         let dim = sys.dim();
-        let n = y0.len();
         let mut f = y0.clone();
         sys.rhs_inplace(t0, y0, &mut f);
         let h0 = options.h0.unwrap_or_else(|| {
@@ -229,11 +310,6 @@ where
         });
         let span = (t_end - t0).max(f64::MIN_POSITIVE);
         let h_max = options.h_max.unwrap_or(f64::INFINITY).min(span);
-        let mut z0 = DVector::zeros(n + 1);
-        for i in 0..n {
-            z0[i] = y0[i];
-        }
-        z0[n] = 1.0;
         Magnus4 {
             rtol: options.rtol,
             atol: options.atol,
@@ -242,15 +318,13 @@ where
             t: t0,
             t_prev: t0,
             y: y0.clone(),
-            y_new: y0.clone(),
-            err: f,
-            z_prev: z0.clone(),
-            z_mid: z0.clone(),
+            y_prev: y0.clone(),
+            y_mid: y0.clone(),
             t_mid: t0,
-            try_mid: z0.clone(),
-            try_end: z0.clone(),
-            z_full: z0.clone(),
-            z0,
+            try_mid: y0.clone(),
+            try_end: y0.clone(),
+            y_full: y0.clone(),
+            err: f,
             cf4: Cf4::new(dim),
             rejected_last: false,
         }
@@ -274,25 +348,17 @@ where
                 step: h,
             });
         }
-        let n = self.y.len();
-        self.cf4
-            .step(sys, self.t, h, &self.z0, &mut self.z_full, stats)?;
         let t_mid = self.t + 0.5 * h;
         self.cf4
-            .step(sys, self.t, 0.5 * h, &self.z0, &mut self.try_mid, stats)?;
-        self.cf4.step(
-            sys,
-            t_mid,
-            0.5 * h,
-            &self.try_mid,
-            &mut self.try_end,
-            stats,
-        )?;
-        for i in 0..n {
-            self.y_new[i] = self.try_end[i];
-            self.err[i] = (self.try_end[i] - self.z_full[i]) / 15.0;
+            .step(sys, self.t, h, &self.y, &mut self.y_full, stats)?;
+        self.cf4
+            .step(sys, self.t, 0.5 * h, &self.y, &mut self.try_mid, stats)?;
+        self.cf4
+            .step(sys, t_mid, 0.5 * h, &self.try_mid, &mut self.try_end, stats)?;
+        for i in 0..self.y.len() {
+            self.err[i] = (self.try_end[i] - self.y_full[i]) / 15.0;
         }
-        let norm = error_norm(&self.err, &self.y, &self.y_new, self.rtol, self.atol);
+        let norm = error_norm(&self.err, &self.y, &self.try_end, self.rtol, self.atol);
         if !norm.is_finite() {
             return Err(SolveError::NonFinite {
                 time: self.t + h,
@@ -303,11 +369,10 @@ where
         let accepted = norm <= 1.0;
         if accepted {
             self.t_prev = self.t;
-            self.y.copy_from(&self.y_new);
-            // Buffer swaps: z_prev <- z(t), z0 <- z(t + h), z_mid <- z(t + h/2).
-            std::mem::swap(&mut self.z_prev, &mut self.z0);
-            std::mem::swap(&mut self.z0, &mut self.try_end);
-            std::mem::swap(&mut self.z_mid, &mut self.try_mid);
+            // Buffer swaps: y_prev <- y(t), y <- y(t + h), y_mid <- y(t + h/2).
+            std::mem::swap(&mut self.y_prev, &mut self.y);
+            std::mem::swap(&mut self.y, &mut self.try_end);
+            std::mem::swap(&mut self.y_mid, &mut self.try_mid);
             self.t_mid = t_mid;
             self.t = if last { t_limit } else { self.t + h };
             if self.rejected_last {
@@ -342,31 +407,15 @@ where
     ) -> Result<(), SolveError> {
         // Before the first step t == t_prev and `Stepper` answers itself.
         let (base, start) = if t >= self.t_mid {
-            (&self.z_mid, self.t_mid)
+            (&self.y_mid, self.t_mid)
         } else {
-            (&self.z_prev, self.t_prev)
+            (&self.y_prev, self.t_prev)
         };
-        let n = out.len();
         if t == start {
-            for i in 0..n {
-                out[i] = base[i];
-            }
+            out.copy_from(base);
             return Ok(());
         }
-        // z_full is free between steps.
-        self.cf4
-            .step(sys, start, t - start, base, &mut self.z_full, stats)?;
-        for i in 0..n {
-            out[i] = self.z_full[i];
-        }
-        Ok(())
-    }
-}
-
-/// `m = alpha x + beta y`.
-fn combine(m: &mut DMatrix<f64>, alpha: f64, x: &DMatrix<f64>, beta: f64, y: &DMatrix<f64>) {
-    for ((mi, xi), yi) in m.iter_mut().zip(x.iter()).zip(y.iter()) {
-        *mi = alpha * xi + beta * yi;
+        self.cf4.step(sys, start, t - start, base, out, stats)
     }
 }
 
@@ -590,11 +639,11 @@ mod tests {
         e
     }
 
-    /// Against the closed form `exp(h [[0, 1], [-w^2, -0]])` =
+    /// Against the closed form `exp(h [[0, 1], [-w^2, 0]])` =
     /// `[[cos, sin/w], [-w sin, cos]]` at `w = 6800` rad/s (the HDV's axial
     /// mode) and `h` up to 0.5 s (`|h w| = 3400`, `|h A|_1 = 2.3e7`): each
     /// entry to 1e-11 of its scale (1, 1/w, w). Higham 2005 scaling on
-    /// `|A|_1` would square ~13 times more here.
+    /// `|A|_1` would square ~12 times more here (22 against 10 at h = 0.5).
     #[test]
     fn oscillator_closed_form_at_large_norm() {
         let w = 6800.0;
@@ -624,7 +673,9 @@ mod tests {
         let n = 9;
         let mut seed = 12345u64;
         let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
         let base = DMatrix::from_fn(n, n, |_, _| rnd());
