@@ -14,6 +14,24 @@
 //! Both at rtol = 1e-8, atol = 1e-11. The deviation column is the largest
 //! difference of a coordinate from the Magnus4 run, over all outputs,
 //! relative to the largest coordinate magnitude.
+//!
+//! Measured (release, one shared core of a 2-core machine):
+//!
+//! | scene | method | wall (s) | accepted | rejected | LU / exp | deviation |
+//! |---|---|---|---|---|---|---|
+//! | spin-up Ts = 240 s | Magnus4 | 23.4 | 16923 | 30 | 107716 | - |
+//! | | Sdirk4 | 5.8 | 41724 | 20232 | 309780 | 2.4e-8 |
+//! | | Dop853 | 0.1 | stiffness detected at t = 4.9 s | | | |
+//! | axial acceleration | Magnus4 | 0.36 | 12 | 0 | 2070 | - |
+//! | | Sdirk4 | 213 | 2072269 | 4831 | 10385500 | 2.5e-9 |
+//! | | Dop853 | 2.7 | 164236 | 43475 | - | 2.4e-9 |
+//!
+//! In the spin-up the time-varying Coriolis/Euler coupling of the stiff
+//! axial modes sets Magnus4's step (see `integrate/magnus.rs`), and each of
+//! its steps (6 exponentials of a 34x34 matrix) costs ~10 SDIRK4 steps. In
+//! the axial acceleration the system is driven by constant `dv1` and the
+//! stiff modes cost nothing: most of Magnus4's work is its dense output at
+//! the 1001 output times.
 
 use std::collections::BTreeMap;
 use std::time::Instant;

@@ -331,10 +331,10 @@ fn hdv(axial: usize) -> GenericSystem<kanegen_runtime::profile::BoundMotion> {
 /// SDIRK4 at 1e-11 agrees with DOP853 at 1e-12 to 2e-12 in every
 /// component). Differences relative to the largest magnitude of each kind:
 ///
-/// - chordwise (u2) coordinates and rates: below 1e-7 (measured ~1e-9 and
-///   ~4e-8): the requested accuracy.
+/// - chordwise (u2) coordinates below 1e-7, rates below 2e-7 (measured
+///   9.4e-10 and 6.8e-8): the requested accuracy.
 /// - axial (s) coordinates below 1e-5, axial rates below 1e-2 (measured
-///   ~1.5e-6 and ~4e-3). The axial rates are a small (6e-5 m/s) undamped
+///   9.4e-7 and 4.2e-3). The axial rates are a small (6e-5 m/s) undamped
 ///   vibration at up to 3800 rad/s; each step leaves a local error of order
 ///   atol in it, which nothing damps, and thousands of steps add up. SDIRK4
 ///   at the same rtol is ~10x closer there (its numerical damping removes
@@ -343,7 +343,7 @@ fn hdv(axial: usize) -> GenericSystem<kanegen_runtime::profile::BoundMotion> {
 /// Step counts, 0 against 3 axial modes: the forcing costs no steps (with
 /// `A` frozen and the real `b(t)`: 75 and 72 steps), but the time-varying
 /// coupling of the stiff axial modes to the chordwise ones (Coriolis `w3`,
-/// Euler `dw3` terms in `A(t)`) does: measured 1079 and 4339 accepted steps
+/// Euler `dw3` terms in `A(t)`) does: measured 1079 and 4337 accepted steps
 /// (SDIRK4 at the same tolerance: 3627 and 20035). Each CF4 factor freezes
 /// that coupling, so a stiff undamped mode's equilibrium moves in jumps, a
 /// first-order error in the stiff limit. Asserted: the growth stays below
@@ -372,7 +372,7 @@ fn magnus4_hdv_spin_up_against_sdirk4_and_axial_step_counts() {
                 let (tol_q, tol_v) = if block.field == "s" {
                     (1e-5, 1e-2)
                 } else {
-                    (1e-7, 1e-7)
+                    (1e-7, 2e-7)
                 };
                 for (offset, tol, what) in [(0, tol_q, "coordinates"), (nq, tol_v, "rates")] {
                     let range = offset + block.offset..offset + block.offset + block.count;

@@ -29,7 +29,11 @@
 //! the stiff error is first order: the real HDV spin-up takes 1079 steps
 //! without and 4339 with 3 axial modes (SDIRK4: 3627 and 20035). A method
 //! free of this would treat the time-varying part of `A` like the forcing
-//! (exponential Rosenbrock or collocation methods on a frozen `A`).
+//! (exponential Rosenbrock or collocation methods on a frozen `A`). With 5
+//! modes per field (`examples/magnus.rs`): the 240 s spin-up takes 16923
+//! steps against SDIRK4's 41724 (+20232 rejected) but 4x its wall time;
+//! the constant axial acceleration (constant `A`, `b`) takes 12 steps
+//! against SDIRK4's 2.07 million and DOP853's 164236.
 //!
 //! **Error control: step doubling.** Each step of size `h` is taken as two
 //! CF4 steps of `h/2` (the solution kept) and once as one CF4 step of `h`;

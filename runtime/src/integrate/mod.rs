@@ -8,7 +8,7 @@
 //! | [`Method::Dop853`] | Dormand-Prince 8(5,3), adaptive, 7th-order dense output | here (after Hairer's `dop853.f`) |
 //! | [`Method::Sdirk4`] | L-stable, stiffly accurate SDIRK of order 4 (Hairer-Wanner), adaptive | here |
 //! | [`Method::Exact`] | matrix-exponential propagator, time-invariant systems only | here (nalgebra `exp`) |
-//! | [`Method::Magnus4`] | commutator-free Magnus method of order 4 for `y' = A(t) y + b(t)`, adaptive (step doubling), exact exponentials: the step does not see stiff modes | here (after Blanes-Moan / Alvermann-Fehske CF4; `magnus.rs` says why) |
+//! | [`Method::Magnus4`] | commutator-free Magnus method of order 4 for `y' = A(t) y + b(t)`, adaptive (step doubling), exact exponentials: stiff modes cost no steps while only the forcing varies, and exact for time-invariant systems; time-varying coupling of stiff modes still costs steps | here (after Blanes-Moan / Alvermann-Fehske CF4; `magnus.rs` says why and measures) |
 //!
 //! **Why everything is here.** `differential-equations` 0.7.0 was evaluated
 //! and, for a while, used for the explicit Dormand-Prince methods. Its step
@@ -72,18 +72,22 @@ pub enum Method {
     /// interval changes.
     Exact,
     /// Adaptive 4th-order commutator-free Magnus method (CF4, two Gauss
-    /// points: `exp(h (a2 Ã1 + a1 Ã2)) exp(h (a1 Ã1 + a2 Ã2))`) on the
-    /// augmented `z = [y; 1]`, `Ã = [[A(t), b(t)], [0, 0]]`, so the forcing
-    /// is exact too. Every factor is an exact matrix exponential (Padé 13
-    /// scaling and squaring), so stiff modes cost nothing: the step is set
-    /// by how fast `A(t)` and `b(t)` change, not by the fastest frequency,
-    /// and a time-invariant system is propagated exactly at any step. Error
-    /// control by step doubling (6 exponentials per step, counted in
-    /// [`Stats::factorizations`]); dense output by a CF4 sub-step from the
-    /// step start or midpoint, 4th-order. Only for affine systems
+    /// points: `exp(h (a2 Ã1 + a1 Ã2)) exp(h (a1 Ã1 + a2 Ã2))`) on `y`
+    /// augmented with a cubic forcing polynomial, so the forcing `b(t)` is
+    /// exact too. Every factor is an exact matrix exponential (Padé 13
+    /// scaling and squaring), so the step is set by how fast `A(t)` and
+    /// `b(t)` change, not by the fastest frequency: a time-invariant system
+    /// is propagated exactly at any step, and stiff modes driven only by the
+    /// forcing cost nothing (seed scene 3, axial acceleration with 5 axial
+    /// modes: 12 steps against SDIRK4's 2 million). Stiff modes coupled to
+    /// slow ones through a time-varying `A(t)` (Coriolis terms in a spin-up)
+    /// still cost steps, fewer than with SDIRK4 but at a higher price per
+    /// step (6 exponentials). Error control by step doubling (exponentials
+    /// counted in [`Stats::factorizations`]); dense output by a CF4 sub-step
+    /// from the step start or midpoint, 4th-order. Only for affine systems
     /// ([`FirstOrderSystem::is_affine`]); others are refused with
     /// [`SolveError::InvalidInput`]. On non-stiff problems an explicit
-    /// method (DOP853) is usually cheaper.
+    /// method (DOP853) is usually much cheaper.
     Magnus4,
 }
 
