@@ -648,6 +648,7 @@ fn solver_options(scene: &Scene, time_invariant: bool) -> Result<(Method, Solver
         "dop853" => Method::Dop853,
         "sdirk4" => Method::Sdirk4,
         "radau5" => Method::Radau5,
+        "magnus4" => Method::Magnus4,
         "auto" => Method::Auto,
         "exact" => {
             if !time_invariant {
@@ -685,6 +686,7 @@ pub fn method_name(m: Method) -> &'static str {
         Method::Dop853 => "dop853",
         Method::Sdirk4 => "sdirk4",
         Method::Radau5 => "radau5",
+        Method::Magnus4 => "magnus4",
         Method::Exact => "exact",
         Method::Auto => "auto",
         _ => "other",
@@ -711,6 +713,7 @@ fn scene_advice(message: &str) -> String {
     message
         .replace("Method::Sdirk4", "method = \"sdirk4\" in [solve]")
         .replace("Method::Radau5", "method = \"radau5\" in [solve]")
+        .replace("Method::Magnus4", "method = \"magnus4\" in [solve]")
         .replace("Method::Auto", "method = \"auto\" in [solve]")
         .replace("Method::Dop853", "method = \"dop853\" in [solve]")
         .replace("Method::Dopri5", "method = \"dopri5\" in [solve]")

@@ -10,6 +10,7 @@
 //! | [`Method::Radau5`] | Radau IIA of order 5, L-stable, stage order 3, adaptive | here (after Hairer's `radau5.f`) |
 //! | [`Method::Exact`] | matrix-exponential propagator, time-invariant systems only | here (nalgebra `exp`) |
 //! | [`Method::Auto`] | Exact if time-invariant; else DOP853, switching to the stiff method when Hairer's stiffness test fires | here (the idea of DifferentialEquations.jl's `AutoTsit5(Rosenbrock23())`) |
+//! | [`Method::Magnus4`] | commutator-free Magnus method of order 4 for `y' = A(t) y + b(t)`, adaptive (step doubling), exact exponentials: stiff modes cost no steps while only the forcing varies, and exact for time-invariant systems; time-varying coupling of stiff modes still costs steps | here (after Blanes-Moan / Alvermann-Fehske CF4; `magnus.rs` says why and measures) |
 //!
 //! **Why everything is here.** `differential-equations` 0.7.0 was evaluated
 //! and, for a while, used for the explicit Dormand-Prince methods. Its step
@@ -37,6 +38,7 @@ mod dopri5;
 mod dormand_prince;
 mod exact;
 mod linalg;
+mod magnus;
 mod radau5;
 mod rk4;
 mod sdirk4;
@@ -96,6 +98,24 @@ pub enum Method {
     /// already taken is kept. [`Stepper::segments`] says which methods ran
     /// and from when.
     Auto,
+    /// Adaptive 4th-order commutator-free Magnus method (CF4, two Gauss
+    /// points: `exp(h (a2 Ã1 + a1 Ã2)) exp(h (a1 Ã1 + a2 Ã2))`) on `y`
+    /// augmented with a cubic forcing polynomial, so the forcing `b(t)` is
+    /// exact too. Every factor is an exact matrix exponential (Padé 13
+    /// scaling and squaring), so the step is set by how fast `A(t)` and
+    /// `b(t)` change, not by the fastest frequency: a time-invariant system
+    /// is propagated exactly at any step, and stiff modes driven only by the
+    /// forcing cost nothing (seed scene 3, axial acceleration with 5 axial
+    /// modes: 12 steps against SDIRK4's 2 million). Stiff modes coupled to
+    /// slow ones through a time-varying `A(t)` (Coriolis terms in a spin-up)
+    /// still cost steps, fewer than with SDIRK4 but at a higher price per
+    /// step (6 exponentials). Error control by step doubling (exponentials
+    /// counted in [`Stats::factorizations`]); dense output by a CF4 sub-step
+    /// from the step start or midpoint, 4th-order. Only for affine systems
+    /// ([`FirstOrderSystem::is_affine`]); others are refused with
+    /// [`SolveError::InvalidInput`]. On non-stiff problems an explicit
+    /// method (DOP853) is usually much cheaper.
+    Magnus4,
 }
 
 /// Solver settings. Construct with [`Default`] and set fields.
@@ -155,7 +175,7 @@ pub struct Stats {
     pub rhs_evals: usize,
     /// Evaluations of [`FirstOrderSystem::jacobian_inplace`].
     pub jacobian_evals: usize,
-    /// LU factorizations (SDIRK) or matrix exponentials (Exact).
+    /// LU factorizations (SDIRK) or matrix exponentials (Exact, Magnus4).
     pub factorizations: usize,
 }
 
@@ -464,7 +484,12 @@ where
         }
         let adaptive = matches!(
             options.method,
-            Method::Dopri5 | Method::Dop853 | Method::Sdirk4 | Method::Radau5 | Method::Auto
+            Method::Dopri5
+                | Method::Dop853
+                | Method::Sdirk4
+                | Method::Radau5
+                | Method::Magnus4
+                | Method::Auto
         );
         if adaptive {
             let rtol_ok = options.rtol > 0.0 && options.rtol.is_finite();
@@ -512,6 +537,14 @@ where
             Method::Dop853 => Box::new(dop853::Dop853::new(system, t0, y0, t_end, &options)?),
             Method::Sdirk4 => Box::new(sdirk4::Sdirk4::new(system, t0, y0, t_end, &options)),
             Method::Radau5 => Box::new(radau5::Radau5::new(system, t0, y0, t_end, &options)),
+            Method::Magnus4 => {
+                if !system.is_affine() {
+                    return Err(invalid(
+                        "Method::Magnus4 integrates only affine systems y' = A(t) y + b(t) (an exponential method needs the exact linear form), and this system reports is_affine() == false; use Method::Dop853 or Method::Dopri5",
+                    ));
+                }
+                Box::new(magnus::Magnus4::new(system, t0, y0, t_end, &options))
+            }
             Method::Exact => {
                 if !system.is_time_invariant() {
                     return Err(invalid(
