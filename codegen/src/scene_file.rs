@@ -635,7 +635,7 @@ const ROOT_KEYS: [&str; 7] = [
 ];
 
 /// The integrator names a scene may give.
-pub const METHOD_NAMES: [&str; 7] = [
+pub const METHOD_NAMES: [&str; 8] = [
     "auto", "rk4", "dopri5", "dop853", "sdirk4", "radau5", "magnus4", "exact",
 ];
 
