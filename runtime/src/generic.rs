@@ -2,10 +2,14 @@
 //! numerically at run time, for any mode counts, without generated code.
 //!
 //! Every term's kernel is assembled once at construction (with the
-//! [`crate::assemble`] machinery) and stored with its motion factor; terms
-//! whose factor is a pure number are summed into constant matrices, so that
-//! the right-hand side only evaluates the motion-dependent ones. The mass
-//! matrix is factorized once.
+//! [`crate::assemble`] machinery). The right-hand side is structured: the
+//! terms are grouped by motion monomial into constant operators
+//! `-M^-1 [K_m | G_m]` and forcings `M^-1 F_m`, premultiplied by the mass
+//! matrix's inverse once, so that an evaluation is the monomials' scalars
+//! and a few dense block products (no assembly, no solve, no allocation);
+//! see the `structured` submodule. The physical matrices
+//! ([`GenericSystem::stiffness_at`] and friends) are summed from the terms
+//! on request.
 //!
 //! Coordinates concatenate the fields in `DerivedSystem::fields` order,
 //! skipping fields with zero modes (terms that multiply them, and equation
@@ -21,6 +25,13 @@ use crate::system::{FirstOrderSystem, Outputs};
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn, LU};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex, OnceLock};
+
+mod structured;
+use structured::{Builder, Slot, Structured};
+
+/// Signal counts up to this keep the right-hand side's motion values on the
+/// stack (the shipped models have six); more use the system's scratch.
+const STACK_SIGNALS: usize = 16;
 
 /// Why a generic system could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -346,7 +357,9 @@ enum Target {
     Forcing,
 }
 
-/// A motion-dependent term, placed in the global coordinate vector.
+/// A motion-dependent term, placed in the global coordinate vector: what
+/// [`GenericSystem::stiffness_at`] and friends sum (the right-hand side
+/// uses [`Structured`] instead).
 struct Varying {
     target: Target,
     motion: MotionPoly,
@@ -361,7 +374,8 @@ enum MassSolver {
 }
 
 impl MassSolver {
-    fn solve_vec(&self, b: &mut DVector<f64>) {
+    /// `b = M^-1 b` (used at construction only).
+    fn solve_mut(&self, b: &mut DMatrix<f64>) {
         match self {
             MassSolver::Cholesky(c) => c.solve_mut(b),
             MassSolver::Lu(lu) => {
@@ -369,15 +383,6 @@ impl MassSolver {
                     b.fill(f64::NAN);
                 }
             }
-        }
-    }
-
-    fn solve_mat(&self, b: &DMatrix<f64>) -> DMatrix<f64> {
-        match self {
-            MassSolver::Cholesky(c) => c.solve(b),
-            MassSolver::Lu(lu) => lu
-                .solve(b)
-                .unwrap_or_else(|| DMatrix::from_element(b.nrows(), b.ncols(), f64::NAN)),
         }
     }
 }
@@ -396,30 +401,33 @@ pub struct GenericSystem<M: MotionSource> {
     layout: Vec<CoordinateBlock>,
     n: usize,
     mass: DMatrix<f64>,
-    solver: MassSolver,
     elastic: DMatrix<f64>,
     k0: DMatrix<f64>,
     g0: DMatrix<f64>,
     f0: DVector<f64>,
     varying: Vec<Varying>,
+    structured: Structured,
     terms: Vec<TermMatrix>,
     outputs: Vec<OutputEval>,
     output_names: Vec<&'static str>,
     time_invariant: bool,
+    /// The spectral-radius bound of a time-invariant system, computed on
+    /// first use (the motion, hence the bound, does not change).
+    invariant_bound: OnceLock<Option<f64>>,
     signals: Vec<String>,
     scratch: Mutex<Scratch>,
 }
 
-/// Buffers of the right-hand side, sized at construction: the residual and
-/// the motion values (one `[value, rate]` per signal). The signal count is
-/// the description's, unbounded, so the motion buffer lives here rather
-/// than in a fixed-capacity stack array; a `Mutex` (not a `Cell`/`RefCell`)
-/// keeps the system `Sync`, so integrators may share it across threads. An
-/// evaluation that finds the buffers in use by another thread allocates its
-/// own instead of waiting.
+/// Buffers sized at construction: the motion values (one `[value, rate]`
+/// per signal) for systems with more than [`STACK_SIGNALS`] signals, and
+/// the monomial values of the spectral-radius bound. The counts are the
+/// description's, unbounded, hence not fixed-capacity stack arrays; a
+/// `Mutex` (not a `Cell`/`RefCell`) keeps the system `Sync`, so integrators
+/// may share it across threads. An evaluation that finds the buffers in use
+/// by another thread allocates its own instead of waiting.
 struct Scratch {
-    residual: DVector<f64>,
     motion: Vec<[f64; 2]>,
+    monomials: Vec<f64>,
 }
 
 fn check_signals(motion: &MotionPoly, count: usize) -> Result<(), GenericError> {
@@ -490,6 +498,7 @@ impl<M: MotionSource> GenericSystem<M> {
         let mut g0 = DMatrix::zeros(n, n);
         let mut f0 = DVector::zeros(n);
         let mut varying = Vec::new();
+        let mut builder = Builder::new(n);
         let no_motion = vec![[0.0; 2]; system.signals.len()];
         for tm in &terms {
             check_signals(&tm.motion, system.signals.len())?;
@@ -501,56 +510,45 @@ impl<M: MotionSource> GenericSystem<M> {
             } else {
                 0.0
             };
-            let Some(coord) = &tm.coordinate else {
-                if constant {
-                    f0.rows_mut(row, rows)
-                        .axpy(factor, &tm.matrix.column(0), 1.0);
-                } else {
-                    varying.push(Varying {
-                        target: Target::Forcing,
-                        motion: tm.motion.clone(),
-                        row,
-                        col: 0,
-                        matrix: tm.matrix.clone(),
-                    });
-                }
-                continue;
-            };
-            let col = offset(&coord.field).unwrap_or(0);
-            let target = match coord.order {
-                2 => {
-                    if !constant {
-                        return Err(GenericError::NonConstantMass {
-                            equation: tm.equation,
-                            term: tm.term,
-                        });
+            let (slot, col) = match &tm.coordinate {
+                None => (Slot::Forcing, 0),
+                Some(coord) => {
+                    let col = offset(&coord.field).unwrap_or(0);
+                    match coord.order {
+                        2 => {
+                            if !constant {
+                                return Err(GenericError::NonConstantMass {
+                                    equation: tm.equation,
+                                    term: tm.term,
+                                });
+                            }
+                            let mut block = mass.view_mut((row, col), (rows, cols));
+                            block += &tm.matrix * factor;
+                            continue;
+                        }
+                        1 => (Slot::Qd, col),
+                        0 => (Slot::Q, col),
+                        order => {
+                            return Err(GenericError::InvalidCoordinateOrder {
+                                field: coord.field.clone(),
+                                order,
+                            });
+                        }
                     }
-                    let mut block = mass.view_mut((row, col), (rows, cols));
-                    block += &tm.matrix * factor;
-                    continue;
-                }
-                1 => Target::Gyroscopic,
-                0 => Target::Stiffness,
-                order => {
-                    return Err(GenericError::InvalidCoordinateOrder {
-                        field: coord.field.clone(),
-                        order,
-                    });
                 }
             };
-            if constant {
-                let dest = if target == Target::Stiffness {
-                    &mut k0
-                } else {
-                    &mut g0
-                };
-                let mut block = dest.view_mut((row, col), (rows, cols));
-                block += &tm.matrix * factor;
-                if tm.kind == TermKind::Stiffness && target == Target::Stiffness {
-                    let mut block = elastic.view_mut((row, col), (rows, cols));
-                    block += &tm.matrix * factor;
-                }
-            } else {
+            // The right-hand side's form: every monomial of the factor on
+            // its own (a factor like `1 + w3^2` is partly constant).
+            for m in &tm.motion.terms {
+                builder.add(&m.factors, m.coeff.to_f64(), slot, row, col, &tm.matrix);
+            }
+            // The physical matrices' form, per term.
+            let target = match slot {
+                Slot::Forcing => Target::Forcing,
+                Slot::Qd => Target::Gyroscopic,
+                Slot::Q => Target::Stiffness,
+            };
+            if !constant {
                 varying.push(Varying {
                     target,
                     motion: tm.motion.clone(),
@@ -558,9 +556,29 @@ impl<M: MotionSource> GenericSystem<M> {
                     col,
                     matrix: tm.matrix.clone(),
                 });
+                continue;
+            }
+            match target {
+                Target::Forcing => f0
+                    .rows_mut(row, rows)
+                    .axpy(factor, &tm.matrix.column(0), 1.0),
+                Target::Stiffness | Target::Gyroscopic => {
+                    let dest = if target == Target::Stiffness {
+                        &mut k0
+                    } else {
+                        &mut g0
+                    };
+                    let mut block = dest.view_mut((row, col), (rows, cols));
+                    block += &tm.matrix * factor;
+                    if tm.kind == TermKind::Stiffness && target == Target::Stiffness {
+                        let mut block = elastic.view_mut((row, col), (rows, cols));
+                        block += &tm.matrix * factor;
+                    }
+                }
             }
         }
         let solver = factorize(&mass)?;
+        let structured = builder.finish(&layout, |b| solver.solve_mut(b));
 
         let mut outputs = Vec::new();
         let mut output_names = Vec::new();
@@ -602,7 +620,6 @@ impl<M: MotionSource> GenericSystem<M> {
             layout,
             n,
             mass,
-            solver,
             elastic,
             k0,
             g0,
@@ -612,11 +629,13 @@ impl<M: MotionSource> GenericSystem<M> {
             outputs,
             output_names,
             time_invariant,
+            invariant_bound: OnceLock::new(),
             signals: system.signals.clone(),
             scratch: Mutex::new(Scratch {
-                residual: DVector::zeros(n),
                 motion: no_motion,
+                monomials: vec![0.0; 1 + structured.monomials.len()],
             }),
+            structured,
         })
     }
 
@@ -626,6 +645,7 @@ impl<M: MotionSource> GenericSystem<M> {
     #[must_use]
     pub fn with_time_invariant(mut self, time_invariant: bool) -> Self {
         self.time_invariant = time_invariant || self.varying.is_empty();
+        self.invariant_bound = OnceLock::new();
         self
     }
 
@@ -747,9 +767,71 @@ impl<M: MotionSource> GenericSystem<M> {
         out
     }
 
-    /// `M^-1 r` in place.
-    fn solve(&self, r: &mut DVector<f64>) {
-        self.solver.solve_vec(r);
+    /// Multiply-adds of one right-hand side when every motion monomial is
+    /// nonzero (the structured form's nonzero blocks; monomials of signals
+    /// at rest are skipped at run time), and the number of distinct motion
+    /// monomials. For diagnostics and benchmarks.
+    #[must_use]
+    pub fn rhs_cost(&self) -> (usize, usize) {
+        (
+            self.structured.multiply_adds(),
+            self.structured.monomials.len(),
+        )
+    }
+
+    /// Call `f` with the motion values at `t`: on the stack for up to
+    /// [`STACK_SIGNALS`] signals (no lock), else in the scratch buffer (or
+    /// a fresh one if another thread holds it).
+    #[inline]
+    fn with_motion_values<R>(&self, t: f64, f: impl FnOnce(&[[f64; 2]]) -> R) -> R {
+        let k = self.signals.len();
+        if k <= STACK_SIGNALS {
+            let mut values = [[0.0; 2]; STACK_SIGNALS];
+            let values = &mut values[..k];
+            self.motion.fill(t, values);
+            return f(values);
+        }
+        let mut guard = self.scratch.try_lock();
+        let mut local;
+        let values: &mut [[f64; 2]] = match guard.as_deref_mut() {
+            Ok(s) => &mut s.motion,
+            Err(_) => {
+                local = vec![[0.0; 2]; k];
+                &mut local
+            }
+        };
+        values.fill([0.0; 2]);
+        self.motion.fill(t, values);
+        f(values)
+    }
+
+    /// The spectral-radius bound at `t` (see
+    /// [`FirstOrderSystem::spectral_radius_bound`]).
+    fn radius_bound(&self, t: f64) -> Option<f64> {
+        let mut guard = self.scratch.try_lock();
+        let mut local;
+        let Scratch {
+            motion: values,
+            monomials: s,
+        } = match guard.as_deref_mut() {
+            Ok(s) => s,
+            Err(_) => {
+                local = Scratch {
+                    motion: vec![[0.0; 2]; self.signals.len()],
+                    monomials: vec![0.0; 1 + self.structured.monomials.len()],
+                };
+                &mut local
+            }
+        };
+        values.fill([0.0; 2]);
+        self.motion.fill(t, values);
+        s[0] = 1.0;
+        for (si, m) in s[1..].iter_mut().zip(&self.structured.monomials) {
+            *si = m.scalar(values);
+        }
+        let (a, b) = self.structured.norm_bounds(s);
+        let bound = 0.5 * (b + (b * b + 4.0 * a).sqrt());
+        bound.is_finite().then_some(bound.max(1.0))
     }
 }
 
@@ -795,8 +877,10 @@ impl<M: MotionSource> FirstOrderSystem for GenericSystem<M> {
         Dyn(2 * self.n)
     }
 
-    /// `[qdot; M^-1 (F - G qdot - K q)]`; reuses an internal buffer (a new
-    /// one only if another thread is using it). A state of the wrong length
+    /// `[qdot; M^-1 (F - G qdot - K q)]`, evaluated in the structured form
+    /// `c_0 + A_0 y + sum_m s_m(t) (c_m + A_m y)` (no solve, no allocation;
+    /// systems with more than 16 signals use an internal buffer, a new one
+    /// only if another thread is using it). A state of the wrong length
     /// yields NaN.
     fn rhs_inplace(&self, t: f64, y: &DVector<f64>, dy: &mut DVector<f64>) {
         let n = self.n;
@@ -804,61 +888,28 @@ impl<M: MotionSource> FirstOrderSystem for GenericSystem<M> {
             dy.fill(f64::NAN);
             return;
         }
-        let mut guard = self.scratch.try_lock();
-        let mut local;
-        let scratch: &mut Scratch = match guard.as_deref_mut() {
-            Ok(s) => s,
-            Err(_) => {
-                local = Scratch {
-                    residual: DVector::zeros(n),
-                    motion: vec![[0.0; 2]; self.signals.len()],
-                };
-                &mut local
-            }
-        };
-        let Scratch {
-            residual: r,
-            motion: values,
-        } = scratch;
-        let q = y.rows(0, n);
-        let qd = y.rows(n, n);
-        r.copy_from(&self.f0);
-        r.gemv(-1.0, &self.k0, &q, 1.0);
-        r.gemv(-1.0, &self.g0, &qd, 1.0);
-        if !self.varying.is_empty() {
-            values.fill([0.0; 2]);
-            self.motion.fill(t, values);
-            for v in &self.varying {
-                let f = v.motion.eval(values);
-                if f == 0.0 {
-                    continue;
-                }
-                let (rows, cols) = v.matrix.shape();
-                let mut dest = r.rows_mut(v.row, rows);
-                match v.target {
-                    Target::Forcing => dest.axpy(f, &v.matrix.column(0), 1.0),
-                    Target::Stiffness => dest.gemv(-f, &v.matrix, &q.rows(v.col, cols), 1.0),
-                    Target::Gyroscopic => dest.gemv(-f, &v.matrix, &qd.rows(v.col, cols), 1.0),
-                }
-            }
+        let y = y.as_slice();
+        let (dq, dqd) = dy.as_mut_slice().split_at_mut(n);
+        dq.copy_from_slice(&y[n..]);
+        if self.structured.monomials.is_empty() {
+            // Nothing depends on the motion: do not evaluate it.
+            self.structured.qdd(&[], y, dqd);
+        } else {
+            self.with_motion_values(t, |values| self.structured.qdd(values, y, dqd));
         }
-        self.solve(r);
-        dy.rows_mut(0, n).copy_from(&qd);
-        dy.rows_mut(n, n).copy_from(r);
     }
 
+    /// From the same operators as the right-hand side (no allocation).
     fn jacobian_inplace(&self, t: f64, jac: &mut DMatrix<f64>) {
         let n = self.n;
         if jac.shape() != (2 * n, 2 * n) {
             jac.fill(f64::NAN);
             return;
         }
-        jac.fill(0.0);
+        jac.view_mut((0, 0), (n, 2 * n)).fill(0.0);
         jac.view_mut((0, n), (n, n)).fill_with_identity();
-        let a = self.solver.solve_mat(&self.stiffness_at(t));
-        let b = self.solver.solve_mat(&self.gyroscopic_at(t));
-        jac.view_mut((n, 0), (n, n)).copy_from(&(-a));
-        jac.view_mut((n, n), (n, n)).copy_from(&(-b));
+        let mut lower = jac.view_mut((n, 0), (n, 2 * n));
+        self.with_motion_values(t, |values| self.structured.operator(values, &mut lower));
     }
 
     fn is_time_invariant(&self) -> bool {
@@ -866,12 +917,16 @@ impl<M: MotionSource> FirstOrderSystem for GenericSystem<M> {
     }
 
     /// From `lambda^2 v + lambda B v + A v = 0` (`A = M^-1 K`, `B = M^-1 G`):
-    /// `|lambda| <= (|B| + sqrt(|B|^2 + 4 |A|)) / 2` with Frobenius norms.
+    /// `|lambda| <= (|B| + sqrt(|B|^2 + 4 |A|)) / 2` with Frobenius norms,
+    /// which are scalar work per call: `|A(t)|^2 = s^T Gram s` over the
+    /// monomial values `s` with the operators' Gram matrix precomputed (a
+    /// time-invariant system computes the bound once).
     fn spectral_radius_bound(&self, t: f64) -> Option<f64> {
-        let a = self.solver.solve_mat(&self.stiffness_at(t)).norm();
-        let b = self.solver.solve_mat(&self.gyroscopic_at(t)).norm();
-        let bound = 0.5 * (b + (b * b + 4.0 * a).sqrt());
-        bound.is_finite().then_some(bound.max(1.0))
+        if self.time_invariant {
+            *self.invariant_bound.get_or_init(|| self.radius_bound(t))
+        } else {
+            self.radius_bound(t)
+        }
     }
 }
 
