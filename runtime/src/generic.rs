@@ -418,8 +418,8 @@ pub struct GenericSystem<M: MotionSource> {
     scratch: Mutex<Scratch>,
 }
 
-/// Buffers sized at construction: the motion values (one `[value, rate]`
-/// per signal) for systems with more than [`STACK_SIGNALS`] signals, and
+/// Buffers sized at construction: the padded motion values (`[1, 1]`, then
+/// one `[value, rate]` per signal) for systems with more than [`STACK_SIGNALS`] signals, and
 /// the monomial values of the spectral-radius bound. The counts are the
 /// description's, unbounded, hence not fixed-capacity stack arrays; a
 /// `Mutex` (not a `Cell`/`RefCell`) keeps the system `Sync`, so integrators
@@ -632,8 +632,8 @@ impl<M: MotionSource> GenericSystem<M> {
             invariant_bound: OnceLock::new(),
             signals: system.signals.clone(),
             scratch: Mutex::new(Scratch {
-                motion: no_motion,
-                monomials: vec![0.0; 1 + structured.monomials.len()],
+                motion: vec![[0.0; 2]; system.signals.len() + 1],
+                monomials: vec![0.0; 1 + structured.monomial_count()],
             }),
             structured,
         })
@@ -775,34 +775,36 @@ impl<M: MotionSource> GenericSystem<M> {
     pub fn rhs_cost(&self) -> (usize, usize) {
         (
             self.structured.multiply_adds(),
-            self.structured.monomials.len(),
+            self.structured.monomial_count(),
         )
     }
 
-    /// Call `f` with the motion values at `t`: on the stack for up to
-    /// [`STACK_SIGNALS`] signals (no lock), else in the scratch buffer (or
-    /// a fresh one if another thread holds it).
+    /// Call `f` with the padded motion values at `t`, flattened
+    /// (`[1, 1, w_0, dw_0, w_1, ..]`, see [`structured::padded_index`]): on
+    /// the stack for up to [`STACK_SIGNALS`] signals (no lock), else in the
+    /// scratch buffer (or a fresh one if another thread holds it).
     #[inline]
-    fn with_motion_values<R>(&self, t: f64, f: impl FnOnce(&[[f64; 2]]) -> R) -> R {
+    fn with_motion_values<R>(&self, t: f64, f: impl FnOnce(&[f64]) -> R) -> R {
         let k = self.signals.len();
         if k <= STACK_SIGNALS {
-            let mut values = [[0.0; 2]; STACK_SIGNALS];
-            let values = &mut values[..k];
-            self.motion.fill(t, values);
-            return f(values);
+            let mut padded = [[0.0; 2]; STACK_SIGNALS + 1];
+            padded[0] = [1.0; 2];
+            self.motion.fill(t, &mut padded[1..=k]);
+            return f(padded[..=k].as_flattened());
         }
         let mut guard = self.scratch.try_lock();
         let mut local;
-        let values: &mut [[f64; 2]] = match guard.as_deref_mut() {
+        let padded: &mut [[f64; 2]] = match guard.as_deref_mut() {
             Ok(s) => &mut s.motion,
             Err(_) => {
-                local = vec![[0.0; 2]; k];
+                local = vec![[0.0; 2]; k + 1];
                 &mut local
             }
         };
-        values.fill([0.0; 2]);
-        self.motion.fill(t, values);
-        f(values)
+        padded[0] = [1.0; 2];
+        padded[1..].fill([0.0; 2]);
+        self.motion.fill(t, &mut padded[1..]);
+        f(padded.as_flattened())
     }
 
     /// The spectral-radius bound at `t` (see
@@ -811,24 +813,23 @@ impl<M: MotionSource> GenericSystem<M> {
         let mut guard = self.scratch.try_lock();
         let mut local;
         let Scratch {
-            motion: values,
+            motion: padded,
             monomials: s,
         } = match guard.as_deref_mut() {
             Ok(s) => s,
             Err(_) => {
                 local = Scratch {
-                    motion: vec![[0.0; 2]; self.signals.len()],
-                    monomials: vec![0.0; 1 + self.structured.monomials.len()],
+                    motion: vec![[0.0; 2]; self.signals.len() + 1],
+                    monomials: vec![0.0; 1 + self.structured.monomial_count()],
                 };
                 &mut local
             }
         };
-        values.fill([0.0; 2]);
-        self.motion.fill(t, values);
-        s[0] = 1.0;
-        for (si, m) in s[1..].iter_mut().zip(&self.structured.monomials) {
-            *si = m.scalar(values);
-        }
+        padded[0] = [1.0; 2];
+        padded[1..].fill([0.0; 2]);
+        self.motion.fill(t, &mut padded[1..]);
+        let ext = padded.as_flattened();
+        self.structured.monomial_values(ext, s);
         let (a, b) = self.structured.norm_bounds(s);
         let bound = 0.5 * (b + (b * b + 4.0 * a).sqrt());
         bound.is_finite().then_some(bound.max(1.0))
@@ -891,7 +892,7 @@ impl<M: MotionSource> FirstOrderSystem for GenericSystem<M> {
         let y = y.as_slice();
         let (dq, dqd) = dy.as_mut_slice().split_at_mut(n);
         dq.copy_from_slice(&y[n..]);
-        if self.structured.monomials.is_empty() {
+        if self.structured.monomial_count() == 0 {
             // Nothing depends on the motion: do not evaluate it.
             self.structured.qdd(&[], y, dqd);
         } else {

@@ -47,11 +47,18 @@ fn state(len: usize) -> DVector<f64> {
     })
 }
 
+/// 3 modes per field (the block form), and 1 (n = 3: the small dense form).
 #[test]
 fn structured_rhs_matches_the_plain_formulation() {
-    let sys = hdv(3);
+    for modes in [3, 1] {
+        check_against_plain(modes);
+    }
+}
+
+fn check_against_plain(modes: usize) {
+    let sys = hdv(modes);
     let n = sys.coordinate_count();
-    assert_eq!(n, 9);
+    assert_eq!(n, 3 * modes);
     assert!(!sys.is_time_invariant());
     let m = sys.mass_matrix().clone();
     let lu = m.clone().lu();
@@ -75,7 +82,7 @@ fn structured_rhs_matches_the_plain_formulation() {
             let err = (got - exact).amax();
             assert!(
                 err <= 1e-12 * exact.amax(),
-                "t = {t}, field {}: rhs error {err:e} of {:e}",
+                "{modes} modes, t = {t}, field {}: rhs error {err:e} of {:e}",
                 block.field,
                 exact.amax()
             );
