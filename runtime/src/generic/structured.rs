@@ -18,17 +18,19 @@
 //!
 //! Each operator keeps only its structurally nonzero field blocks (fields
 //! that a monomial does not couple cost nothing), or one dense bounding box
-//! when the blocks are so small that per-block overhead would dominate. A
-//! monomial of a signal at rest is skipped by a bit test, before any
-//! arithmetic (most monomials, for most motions). All coefficients live in
-//! one array, in evaluation order.
+//! when the blocks are so small that per-block overhead would dominate;
+//! systems of at most [`SMALL_N`] coordinates use dense operators with
+//! fixed-size loops instead. A monomial of a signal at rest is skipped by a
+//! bit test, before any arithmetic (most monomials, for most motions). All
+//! coefficients live in one array, in evaluation order.
 //!
 //! Extension point: a monomial is "a scalar from the motion times a linear
 //! operator on the state". State-dependent terms (products of state
 //! variables) would add, per monomial, an operator on `y ⊗ y` applied the
-//! same way, and a Jacobian contribution from the product rule; the
-//! grouping, the block structure and the spectral bound's Gram matrices
-//! below are per operator and carry over.
+//! same way (the grouping by monomial and the block structure carry over),
+//! a Jacobian contribution from the product rule at the current state, and
+//! a state-dependent term in the spectral-radius bound, which today sees
+//! only the linear operators.
 
 use super::CoordinateBlock;
 use crate::ir::SignalRef;
@@ -66,6 +68,9 @@ struct Span {
     pieces: Range<usize>,
 }
 
+/// A half-open index range as a pair (compared and merged by value).
+type Span2 = (usize, usize);
+
 /// Half-open index ranges of the field blocks of `q`.
 fn ranges(layout: &[CoordinateBlock]) -> Vec<(usize, usize)> {
     layout
@@ -97,7 +102,7 @@ fn block_cover(a: &DMatrix<f64>, layout: &[CoordinateBlock]) -> Vec<(Range<usize
     // Per row block, runs of consecutive nonzero column blocks (column
     // blocks are contiguous, the `qdot` ones following the `q` ones);
     // consecutive row blocks with the same runs share their blocks.
-    let mut stripes: Vec<((usize, usize), Vec<(usize, usize)>)> = Vec::new();
+    let mut stripes: Vec<(Span2, Vec<Span2>)> = Vec::new();
     for &r in &rows {
         let mut runs: Vec<(usize, usize)> = Vec::new();
         for &c in &cols {
@@ -547,7 +552,12 @@ impl Structured {
     #[inline]
     fn apply(&self, span: &Span, s: f64, y: &[f64], out: &mut [f64]) {
         for p in &self.pieces[span.pieces.clone()] {
-            block_gemv(&self.data[p.data.clone()], s, &[1.0], &mut out[p.rows.clone()]);
+            block_gemv(
+                &self.data[p.data.clone()],
+                s,
+                &[1.0],
+                &mut out[p.rows.clone()],
+            );
         }
         for b in &self.blocks[span.blocks.clone()] {
             block_gemv(
