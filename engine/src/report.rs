@@ -83,13 +83,14 @@ fn conv_text(c: &Convergence) -> String {
     )
 }
 
-/// Mode counts as `3,3,0` (the model's field order).
+/// Mode counts as `s=1, u2=3` (the fields specialization kept, in the
+/// model's order).
 fn counts(modes: &[(String, usize)]) -> String {
     modes
         .iter()
-        .map(|(_, c)| c.to_string())
+        .map(|(f, c)| format!("{f}={c}"))
         .collect::<Vec<_>>()
-        .join(",")
+        .join(", ")
 }
 
 fn work_row(out: &mut String, label: &str, h: &History) {
@@ -265,7 +266,7 @@ pub fn render(results: &[SceneResult], info: &RunInfo) -> String {
         );
         let _ = writeln!(
             o,
-            "| run | model | modes (axial,u2,u3) | methods that ran | steps | rhs evaluations | wall (ms) |"
+            "| run | model | modes (fields kept by specialization) | methods that ran | steps | rhs evaluations | wall (ms) |"
         );
         let _ = writeln!(o, "|---|---|---|---|---|---|---|");
         work_row(&mut o, "mu", &r.base.0);

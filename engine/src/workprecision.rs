@@ -499,7 +499,7 @@ fn window(scene: &Scene, quick: bool) -> Result<(f64, Option<String>, f64), Erro
 /// Tips, method, rtol, self-consistency and solve time of a reference.
 type RefRun = (Vec<f64>, Method, f64, Option<f64>, f64);
 
-/// A reference: DOP853 at `rtol` (SDIRK4 where DOP853 detects stiffness),
+/// A reference: DOP853 at `rtol` (Radau5 where DOP853 detects stiffness),
 /// checked at `rtol / 10`. Returns the tips, the method and rtol used, the
 /// self-consistency and the median time.
 fn reference(p: &Prepared, scale: f64, quick: bool) -> Result<RefRun, Error> {
@@ -889,7 +889,7 @@ pub fn summary(res: &Results, command: &str) -> String {
     }
     s.push_str(&format!(
         "\n## Mode counts: error against the converged count ({} per bending field) versus cost\n\n\
-         DOP853 at rtol = 1e-9 (SDIRK4 where DOP853 detects stiffness; time error far below the modal error); the \
+         DOP853 at rtol = 1e-9 (Radau5 where DOP853 detects stiffness; time error far below the modal error); the \
          bending fields with modes get n modes, the axial count is the scene's. \
          Pick the smallest n whose error you accept, then the fastest method \
          at that target from the table above.\n\n\
