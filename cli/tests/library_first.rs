@@ -194,7 +194,8 @@ fn stiffness_advice_speaks_the_scene_format() {
 
 /// Issue 13: the default method never fails on a stiff scene (HDV spin-up
 /// with three axial modes at 760-6,800 rad/s, where DOP853 stops at the
-/// stiffness test), and says where it switched.
+/// stiffness test). Which method `auto` runs is tested in the runtime
+/// (`runtime/tests/stiff_steps.rs`).
 #[test]
 fn the_default_method_survives_a_stiff_spin_up() {
     let d = dir("auto");
@@ -205,8 +206,6 @@ fn the_default_method_survives_a_stiff_spin_up() {
     .unwrap();
     let o = kanegen(&["simulate", "stiff.toml", "-o", "out.csv"], &d);
     assert!(o.status.success(), "{}", stderr(&o));
-    let e = stderr(&o);
-    assert!(e.contains("then radau5 from t ="), "{e}");
     let csv = std::fs::read_to_string(d.join("out.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 51, "every row to t_end");
     assert!(csv.lines().last().unwrap().starts_with("5,"));

@@ -189,20 +189,22 @@ fn auto_picks_and_switches_methods() {
     }
 }
 
-/// The spin-up from rest with 3 axial modes over 10 s: below
-/// `AUTO_STIFF_AT_START` (rho T = 3.9e4), so `auto` starts with DOP853,
-/// whose steps the axial modes then limit by stability until Hairer's
-/// stiffness test fires (near t = 7.8 s); Radau5 takes over from the last
-/// accepted step. The result agrees with DOP853 at rtol 1e-12 to 1e-7 of
-/// the peak tip deflection (10 rtol of a tolerance-controlled run).
+/// The spin-up from rest with 3 axial modes over 30 s, with the implicit
+/// start turned off (`auto_stiff_at_start = inf`), so `auto` starts with
+/// DOP853, whose steps the axial modes then limit by stability until
+/// Hairer's stiffness test fires; Radau5 takes over from the last accepted
+/// step. The result agrees with Radau5 at rtol 1e-12 (DOP853 itself stops
+/// on stiffness at t = 23.5 s over this span) to 1e-7 of the peak tip
+/// deflection (10 rtol of a tolerance-controlled run).
 #[test]
 fn auto_switches_when_the_stiffness_test_fires() {
     use kanegen_runtime::integrate::Stepper;
     let sys = system(3);
     let y0 = DVector::zeros(2 * sys.coordinate_count());
-    let t_end = 10.0;
-    let mut stepper =
-        Stepper::new(&sys, 0.0, &y0, t_end, options(Method::Auto, 1e-8, 1e-10)).unwrap();
+    let t_end = 30.0;
+    let mut explicit_first = options(Method::Auto, 1e-8, 1e-10);
+    explicit_first.auto_stiff_at_start = f64::INFINITY;
+    let mut stepper = Stepper::new(&sys, 0.0, &y0, t_end, explicit_first).unwrap();
     while stepper.t() < t_end {
         stepper.step().unwrap();
     }
@@ -215,14 +217,14 @@ fn auto_switches_when_the_stiffness_test_fires() {
     );
     let switch = stepper.segments()[1].0;
     assert!(switch > 1.0 && switch < t_end, "{switch}");
-    let times: Vec<f64> = (0..=100).map(|k| 0.1 * f64::from(k)).collect();
-    let a = solve(&sys, 0.0, &y0, &times, &options(Method::Auto, 1e-8, 1e-10)).unwrap();
+    let times: Vec<f64> = (0..=300).map(|k| 0.1 * f64::from(k)).collect();
+    let a = solve(&sys, 0.0, &y0, &times, &explicit_first).unwrap();
     let b = solve(
         &sys,
         0.0,
         &y0,
         &times,
-        &options(Method::Dop853, 1e-12, 1e-14),
+        &options(Method::Radau5, 1e-12, 1e-14),
     )
     .unwrap();
     let k = sys

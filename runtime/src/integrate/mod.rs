@@ -136,6 +136,11 @@ pub struct SolverOptions {
     pub h0: Option<f64>,
     /// Largest step for adaptive methods; `None` for no limit.
     pub h_max: Option<f64>,
+    /// [`Method::Auto`] starts implicit when the spectral radius bound
+    /// times the span exceeds this (default [`AUTO_STIFF_AT_START`];
+    /// `f64::INFINITY` always starts explicit and relies on the stiffness
+    /// test).
+    pub auto_stiff_at_start: f64,
 }
 
 impl Default for SolverOptions {
@@ -148,6 +153,7 @@ impl Default for SolverOptions {
             max_steps: 1_000_000,
             h0: None,
             h_max: None,
+            auto_stiff_at_start: AUTO_STIFF_AT_START,
         }
     }
 }
@@ -518,7 +524,7 @@ where
         let first = match options.method {
             Method::Auto if system.is_time_invariant() => Method::Exact,
             Method::Auto => match system.spectral_radius_bound(t0) {
-                Some(rho) if rho * (t_end - t0) > AUTO_STIFF_AT_START => Method::Radau5,
+                Some(rho) if rho * (t_end - t0) > options.auto_stiff_at_start => Method::Radau5,
                 _ => Method::Dop853,
             },
             m => m,
