@@ -765,8 +765,7 @@ pub fn simulate_with(
     let names = sys.output_names().to_vec();
     let mut buf = vec![0.0; names.len()];
     let y0 = initial_state(scene, &assembled, &mut buf)?;
-    let (method, options) = solver_options(scene, assembled.time_invariant)?;
-    let _ = method;
+    let (_, options) = solver_options(scene, assembled.time_invariant)?;
 
     let limit = scene.beam.length;
     let mut summary = Summary {

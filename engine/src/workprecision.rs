@@ -231,7 +231,6 @@ struct Prepared {
 
 fn prepare(scene: &Scene, t_end: f64) -> Result<Prepared, Error> {
     let a = engine::assemble(scene)?;
-    let n = a.system.coordinate_count();
     let names = a.system.output_names().to_vec();
     // The transverse outputs whose field has modes.
     let tips: Vec<usize> = a
@@ -250,7 +249,6 @@ fn prepare(scene: &Scene, t_end: f64) -> Result<Prepared, Error> {
     }
     let mut buf = vec![0.0; names.len()];
     let y0 = engine::initial_state(scene, &a, &mut buf)?;
-    let _ = n;
     Ok(Prepared {
         system: a.system,
         y0,
