@@ -88,7 +88,7 @@
 use nalgebra::{DMatrix, DVector, DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
 use super::linalg::{lu_factor, lu_solve};
-use super::{Kernel, SolveError, SolverOptions, Stats, error_norm};
+use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, first_guess};
 use crate::system::FirstOrderSystem;
 
 const SQRT3_6: f64 = 0.288_675_134_594_812_9; // sqrt(3) / 6
@@ -300,18 +300,7 @@ where
         let dim = sys.dim();
         let mut f = y0.clone();
         sys.rhs_inplace(t0, y0, &mut f);
-        let h0 = options.h0.unwrap_or_else(|| {
-            // Hairer's first guess, as in SDIRK4; the controller grows it
-            // fivefold per step.
-            let zero = OVector::<f64, D>::zeros_generic(dim, nalgebra::U1);
-            let d0 = error_norm(y0, y0, &zero, options.rtol, options.atol.max(1e-300));
-            let d1 = error_norm(&f, y0, &zero, options.rtol, options.atol.max(1e-300));
-            if d0 < 1e-5 || d1 < 1e-5 {
-                1e-6
-            } else {
-                0.01 * d0 / d1
-            }
-        });
+        let h0 = options.h0.unwrap_or_else(|| first_guess(y0, &f, options));
         let span = (t_end - t0).max(f64::MIN_POSITIVE);
         let h_max = options.h_max.unwrap_or(f64::INFINITY).min(span);
         Magnus4 {

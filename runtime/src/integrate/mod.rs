@@ -798,6 +798,28 @@ pub(crate) fn hermite<D: nalgebra::Dim>(
     }
 }
 
+/// Hairer's first step guess for the one-step implicit and exponential
+/// kernels: 1% of the state's scale over its rate's (the weighted norms of
+/// `y0` and `f0 = f(t0, y0)`), `1e-6` when either is negligible.
+pub(crate) fn first_guess<D: nalgebra::Dim>(
+    y0: &OVector<f64, D>,
+    f0: &OVector<f64, D>,
+    options: &SolverOptions,
+) -> f64
+where
+    DefaultAllocator: Allocator<D>,
+{
+    let zero = OVector::<f64, D>::zeros_generic(y0.shape_generic().0, nalgebra::U1);
+    let atol = options.atol.max(1e-300);
+    let d0 = error_norm(y0, y0, &zero, options.rtol, atol);
+    let d1 = error_norm(f0, y0, &zero, options.rtol, atol);
+    if d0 < 1e-5 || d1 < 1e-5 {
+        1e-6
+    } else {
+        0.01 * d0 / d1
+    }
+}
+
 /// Weighted RMS norm of `err` with weights `atol + rtol max(|y0|, |y1|)`.
 pub(crate) fn error_norm<D: nalgebra::Dim>(
     err: &OVector<f64, D>,

@@ -38,7 +38,7 @@
 use nalgebra::{DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
 use super::linalg::{lu_factor, lu_factor_complex, lu_solve, lu_solve_complex};
-use super::{Kernel, SolveError, SolverOptions, Stats, error_norm};
+use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, first_guess};
 use crate::system::FirstOrderSystem;
 
 /// Nodes `(4 -+ sqrt 6) / 10, 1`.
@@ -144,16 +144,7 @@ where
         let mut f = y0.clone();
         sys.rhs_inplace(t0, y0, &mut f);
         let zero = OVector::<f64, D>::zeros_generic(dim, nalgebra::U1);
-        let h0 = options.h0.unwrap_or_else(|| {
-            // Hairer's first guess: 1% of the state's scale over its rate's.
-            let d0 = error_norm(y0, y0, &zero, options.rtol, options.atol.max(1e-300));
-            let d1 = error_norm(&f, y0, &zero, options.rtol, options.atol.max(1e-300));
-            if d0 < 1e-5 || d1 < 1e-5 {
-                1e-6
-            } else {
-                0.01 * d0 / d1
-            }
-        });
+        let h0 = options.h0.unwrap_or_else(|| first_guess(y0, &f, options));
         let span = (t_end - t0).max(f64::MIN_POSITIVE);
         let h_max = options.h_max.unwrap_or(f64::INFINITY).min(span);
         let mat = OMatrix::<f64, D, D>::zeros_generic(dim, dim);

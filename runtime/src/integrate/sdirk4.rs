@@ -49,7 +49,7 @@
 use nalgebra::{DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
 use super::linalg::{lu_factor, lu_solve};
-use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, hermite};
+use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, first_guess, hermite};
 use crate::system::FirstOrderSystem;
 
 const GAMMA: f64 = 0.25;
@@ -107,17 +107,7 @@ where
         let dim = sys.dim();
         let mut f = y0.clone();
         sys.rhs_inplace(t0, y0, &mut f);
-        let h0 = options.h0.unwrap_or_else(|| {
-            // Hairer's first guess: 1% of the state's scale over its rate's.
-            let zero = OVector::<f64, D>::zeros_generic(dim, nalgebra::U1);
-            let d0 = error_norm(y0, y0, &zero, options.rtol, options.atol.max(1e-300));
-            let d1 = error_norm(&f, y0, &zero, options.rtol, options.atol.max(1e-300));
-            if d0 < 1e-5 || d1 < 1e-5 {
-                1e-6
-            } else {
-                0.01 * d0 / d1
-            }
-        });
+        let h0 = options.h0.unwrap_or_else(|| first_guess(y0, &f, options));
         let span = (t_end - t0).max(f64::MIN_POSITIVE);
         let h_max = options.h_max.unwrap_or(f64::INFINITY).min(span);
         Sdirk4 {
