@@ -210,10 +210,7 @@ impl Modes {
     /// The count of a model's field (by its key or name); 0 if not given.
     #[must_use]
     pub fn of_field(&self, system: &DerivedSystem, field: &str) -> usize {
-        self.counts
-            .iter()
-            .find(|(k, _)| field_for_key(system, k).is_some_and(|f| f.name == field))
-            .map_or(0, |(_, c)| *c)
+        counting(&self.counts, system, field).map_or(0, |(_, c)| *c)
     }
 
     /// Set the count under `key` (added if missing).
@@ -514,10 +511,7 @@ impl Scene {
             .fields
             .iter()
             .map(|f| {
-                self.modes
-                    .counts
-                    .iter()
-                    .find(|(k, _)| field_for_key(system, k).is_some_and(|g| g.name == f.name))
+                counting(&self.modes.counts, system, &f.name)
                     .map(|(_, c)| (f.name.clone(), *c))
                     .ok_or_else(|| {
                         format!(
@@ -832,10 +826,7 @@ impl Ctx<'_> {
             let Some(field) = field_for_key(&system, key) else {
                 return Err(self.unknown_key("modes", key, v.span(), &mode_keys(&system), ""));
             };
-            if let Some((other, _)) = counts
-                .iter()
-                .find(|(o, _)| field_for_key(&system, o).is_some_and(|f| f.name == field.name))
-            {
+            if let Some((other, _)) = counting(&counts, &system, &field.name) {
                 return Err(self.err(
                     &k,
                     v.span(),
@@ -853,10 +844,7 @@ impl Ctx<'_> {
         }
         let mut ordered = Vec::new();
         for f in &system.fields {
-            match counts
-                .iter()
-                .find(|(k, _)| field_for_key(&system, k).is_some_and(|g| g.name == f.name))
-            {
+            match counting(&counts, &system, &f.name) {
                 Some(c) => ordered.push(c.clone()),
                 None => {
                     let line = self.position(raw.modes.span().start).0;
@@ -883,10 +871,7 @@ impl Ctx<'_> {
         }
         let count_of = |field: &str| modes.of_field(&system, field);
         let count_line = |field: &str| -> (String, usize) {
-            let key = modes
-                .counts
-                .iter()
-                .find(|(k, _)| field_for_key(&system, k).is_some_and(|f| f.name == field))
+            let key = counting(&modes.counts, &system, field)
                 .map_or_else(|| field.to_string(), |(k, _)| k.clone());
             let line = m.get(&key).map_or(0, |v| self.position(v.span().start).0);
             (key, line)
@@ -1208,6 +1193,17 @@ fn quoted_list<S: AsRef<str>>(names: &[S]) -> String {
         .map(|n| format!("\"{}\"", n.as_ref()))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// The `(key, count)` entry of `counts` that counts the model's `field`.
+fn counting<'a>(
+    counts: &'a [(String, usize)],
+    system: &DerivedSystem,
+    field: &str,
+) -> Option<&'a (String, usize)> {
+    counts
+        .iter()
+        .find(|(k, _)| field_for_key(system, k).is_some_and(|f| f.name == field))
 }
 
 /// The `[modes]` keys of a model, in field order.
