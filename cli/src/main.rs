@@ -158,6 +158,10 @@ enum Command {
     /// Natural frequencies versus spin speed (Campbell diagram, PNG and
     /// SVG, CL and HDV side by side), stability, and CL's critical speed.
     Frequencies(commands::frequencies::FrequenciesArgs),
+    /// Export a scene for other tools: an FMU, C kernels, or state-space
+    /// matrices.
+    #[command(subcommand)]
+    Export(commands::export::ExportCommand),
 }
 
 fn main() -> ExitCode {
@@ -196,6 +200,7 @@ fn main() -> ExitCode {
         Command::ValidityMap(args) => commands::validity_map::run(&args),
         Command::Merge(args) => commands::merge::run(&args),
         Command::Frequencies(args) => commands::frequencies::run(&args),
+        Command::Export(cmd) => commands::export::run(&cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -23,6 +23,7 @@
 //! ```
 
 pub mod campbell;
+pub mod export;
 pub mod judge;
 pub mod output;
 pub mod report;

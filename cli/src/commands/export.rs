@@ -1,0 +1,73 @@
+//! `kanegen export {fmu,c,state-space} SCENE.toml -o OUT`.
+
+use std::path::PathBuf;
+
+use clap::Subcommand;
+use kanegen_engine::Scene;
+use kanegen_engine::export;
+
+use crate::CliError;
+
+/// What to export.
+#[derive(Debug, Subcommand)]
+pub enum ExportCommand {
+    /// A self-contained FMI 2.0 FMU (model exchange and co-simulation) of
+    /// the scene's specialized kernel, compiled for this platform with the
+    /// system C compiler (`cc`, or `$CC`).
+    Fmu {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// The FMU to write.
+        #[arg(short, long, value_name = "OUT.fmu")]
+        output: PathBuf,
+    },
+    /// A C99 header and source of the scene's specialized kernel
+    /// (right-hand side, outputs, Jacobian, state layout), no dependencies.
+    C {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// The folder to write into (created if missing).
+        #[arg(short, long, value_name = "DIR")]
+        output: PathBuf,
+    },
+    /// The matrices `A, B, C, D`, the initial state and the names of states,
+    /// inputs and outputs, as JSON, for a scene whose system is
+    /// time-invariant after specialization.
+    StateSpace {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// The JSON file to write.
+        #[arg(short, long, value_name = "SS.json")]
+        output: PathBuf,
+        /// Freeze a time-varying system's coefficients at this time.
+        #[arg(long, value_name = "TIME")]
+        at: Option<f64>,
+    },
+}
+
+/// Run one export.
+///
+/// # Errors
+/// A bad scene, a scene the format cannot carry, a missing tool, or an
+/// output that cannot be written.
+pub fn run(cmd: &ExportCommand) -> Result<(), CliError> {
+    match cmd {
+        ExportCommand::Fmu { scene, output } => {
+            let scene = Scene::load(scene)?;
+            export::fmu::fmu(&scene, output)
+        }
+        ExportCommand::C { scene, output } => {
+            let scene = Scene::load(scene)?;
+            let prefix = scene.ident();
+            let files = export::c::c_files(&scene, &prefix)?;
+            let _ = (files, output);
+            Err(CliError::new("export c: not built yet"))
+        }
+        ExportCommand::StateSpace { scene, output, at } => {
+            let scene = Scene::load(scene)?;
+            let json = export::state_space::state_space_json(&scene, *at)?;
+            kanegen_engine::output::write(output, json.as_bytes())
+                .map_err(|e| CliError::new(format!("{}: cannot write: {e}", output.display())))
+        }
+    }
+}
