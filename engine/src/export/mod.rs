@@ -9,3 +9,74 @@
 pub mod c;
 pub mod fmu;
 pub mod state_space;
+
+use kanegen::scene_file::{Scene, Signal};
+use kanegen_runtime::generic::CoordinateBlock;
+
+/// The names of the state `x = [q; qdot]` of a system with this coordinate
+/// layout: `u2[0]`, `u2[1]`, ..., then `der(u2[0])`, ... (mode indices from
+/// zero, FMI's `der(...)` for the rates). Every exporter names the state
+/// with this one function, so that the JSON, the C and the FMU agree.
+#[must_use]
+pub fn state_names(layout: &[CoordinateBlock]) -> Vec<String> {
+    let q: Vec<String> = layout
+        .iter()
+        .flat_map(|b| (0..b.count).map(move |k| format!("{}[{k}]", b.field)))
+        .collect();
+    let rates = q.iter().map(|name| format!("der({name})"));
+    let mut names = q.clone();
+    names.extend(rates);
+    names
+}
+
+/// The scene's inputs: its signals of kind `"input"`, as positions in the
+/// model's signal list `signals` (the order of `DerivedSystem::signals`)
+/// with their names, in that order.
+#[must_use]
+pub fn input_signals(scene: &Scene, signals: &[String]) -> Vec<(usize, String)> {
+    signals
+        .iter()
+        .enumerate()
+        .filter(|(_, name)| matches!(scene.signal(name), Signal::Input))
+        .map(|(k, name)| (k, name.clone()))
+        .collect()
+}
+
+/// The names of the input vector `u`: for each input signal its value, then
+/// its rate (`w3`, `dw3`, ...), as every exporter orders them.
+#[must_use]
+pub fn input_names(inputs: &[(usize, String)]) -> Vec<String> {
+    inputs
+        .iter()
+        .flat_map(|(_, name)| [name.clone(), format!("d{name}")])
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn state_names_list_q_then_rates() {
+        let layout = [
+            CoordinateBlock {
+                field: "s".into(),
+                offset: 0,
+                count: 1,
+            },
+            CoordinateBlock {
+                field: "u2".into(),
+                offset: 1,
+                count: 2,
+            },
+        ];
+        assert_eq!(
+            state_names(&layout),
+            ["s[0]", "u2[0]", "u2[1]", "der(s[0])", "der(u2[0])", "der(u2[1])"]
+        );
+        assert_eq!(
+            input_names(&[(2, "w3".into())]),
+            ["w3".to_string(), "dw3".to_string()]
+        );
+    }
+}
