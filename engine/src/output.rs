@@ -87,13 +87,20 @@ impl AtomicFile {
     /// the same folder.
     ///
     /// # Errors
-    /// Writing, syncing or renaming failed; `dest` is then unchanged.
+    /// Writing, syncing or renaming failed; `dest` is then unchanged and
+    /// the temporary file removed.
     pub fn commit_as(mut self, dest: &Path) -> io::Result<()> {
         let out = self.out.take().expect("not yet committed");
-        let file = out.into_inner().map_err(io::IntoInnerError::into_error)?;
-        file.sync_all()?;
-        drop(file);
-        let r = fs::rename(&self.tmp, dest);
+        let finish = || -> io::Result<()> {
+            let file = out.into_inner().map_err(io::IntoInnerError::into_error)?;
+            file.sync_all()?;
+            drop(file);
+            fs::rename(&self.tmp, dest)
+        };
+        let r = finish();
+        if r.is_err() {
+            let _ = fs::remove_file(&self.tmp);
+        }
         pending_remove(&self.tmp);
         r
     }
@@ -171,10 +178,13 @@ impl AtomicPath {
     /// Rename the written temporary file over the destination.
     ///
     /// # Errors
-    /// The rename failed.
+    /// The rename failed (the temporary file is then removed).
     pub fn commit(mut self) -> io::Result<()> {
         self.done = true;
         let r = fs::rename(&self.tmp, &self.dest);
+        if r.is_err() {
+            let _ = fs::remove_file(&self.tmp);
+        }
         pending_remove(&self.tmp);
         r
     }
@@ -208,6 +218,20 @@ mod tests {
         write(&dest, b"new").unwrap();
         assert_eq!(fs::read_to_string(&dest).unwrap(), "new");
         assert_eq!(fs::read_dir(&dir).unwrap().count(), 1, "no temporary left");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_failed_rename_leaves_no_temporary() {
+        let dir = std::env::temp_dir().join(format!("kanegen-atomic-rename-{}", std::process::id()));
+        fs::create_dir_all(dir.join("folder")).unwrap();
+        // The destination is a folder: the text is written, the rename fails.
+        assert!(write(&dir.join("folder"), b"text").is_err());
+        let tmp = AtomicPath::new(&dir.join("folder"));
+        fs::write(tmp.path(), b"text").unwrap();
+        assert!(tmp.commit().is_err());
+        let left: Vec<_> = fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left, ["folder"], "no temporary left");
         fs::remove_dir_all(&dir).unwrap();
     }
 }

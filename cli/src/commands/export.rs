@@ -39,7 +39,9 @@ pub enum ExportCommand {
         /// The JSON file to write.
         #[arg(short, long, value_name = "SS.json")]
         output: PathBuf,
-        /// Freeze a time-varying system's coefficients at this time.
+        /// Freeze a time-varying system's coefficients at this time, s (the
+        /// motion's values and rates at that instant): a frozen-time
+        /// linearization, exact at that instant only, not a time average.
         #[arg(long, value_name = "TIME")]
         at: Option<f64>,
     },
