@@ -177,7 +177,7 @@ fn inventory() {
         // unknown profile kind, wrong parameters
         (
             edit("spin-up", "spinup"),
-            "error: bad.toml:13:15: `motion.w3.kind`: unknown profile kind \"spinup\", expected one of \"zero\", \"constant\", \"ramp\", \"spin-up\", \"one-minus-cos\", \"sine\", \"table\"",
+            "error: bad.toml:13:15: `motion.w3.kind`: unknown profile kind \"spinup\", expected one of \"zero\", \"constant\", \"ramp\", \"spin-up\", \"one-minus-cos\", \"sine\", \"table\", \"input\"",
         ),
         (
             edit("final = 6.0", "value = 6.0"),

@@ -138,7 +138,7 @@ pub fn fields_of_output(system: &DerivedSystem, output: &str) -> Vec<String> {
 }
 
 /// The profile kinds a motion signal may have.
-pub const PROFILE_KINDS: [&str; 7] = [
+pub const PROFILE_KINDS: [&str; 8] = [
     "zero",
     "constant",
     "ramp",
@@ -146,6 +146,7 @@ pub const PROFILE_KINDS: [&str; 7] = [
     "one-minus-cos",
     "sine",
     "table",
+    "input",
 ];
 
 /// A problem with a scene file, located as precisely as possible.
@@ -273,6 +274,12 @@ pub enum Signal {
         /// The points, times strictly increasing.
         points: Vec<(f64, f64)>,
     },
+    /// An input of an exported model (`kanegen export fmu`,
+    /// `export state-space`): its value and rate come from outside. The
+    /// scene's specialization treats it as time-varying, so no term it
+    /// multiplies is dropped; `kanegen simulate` holds it at zero (there is
+    /// no outside to read it from).
+    Input,
 }
 
 impl Signal {
@@ -319,6 +326,7 @@ impl Signal {
                 file,
                 points: points.into_iter().map(|(t, v)| (t, v * factor)).collect(),
             },
+            Signal::Input => Signal::Input,
         }
     }
 }
@@ -1088,6 +1096,7 @@ impl Ctx<'_> {
             "spin-up" => &["final", "ramp_time"],
             "one-minus-cos" | "sine" => &["amplitude", "frequency"],
             "table" => &["file"],
+            "input" => &[],
             _ => {
                 return Err(self.err(
                     &format!("{base}.kind"),
@@ -1182,6 +1191,7 @@ impl Ctx<'_> {
                     .collect();
                 Signal::Table { file: path, points }
             }
+            "input" => Signal::Input,
             _ => unreachable!("kind checked above"),
         })
     }
@@ -1307,5 +1317,32 @@ output_every = 0.1
             }
         );
         assert_eq!(s.solve.outputs, ["tip_u1", "tip_u2", "tip_u3"]);
+    }
+
+    #[test]
+    fn an_input_signal_is_time_varying_for_specialization_and_takes_no_parameters() {
+        let text = GOOD.replace(
+            r#"w3 = { kind = "spin-up", final = 6.0, ramp_time = 15.0 }"#,
+            r#"w3 = { kind = "input" }"#,
+        );
+        let s = Scene::parse(&text, "in.toml", Path::new(".")).unwrap();
+        assert_eq!(s.signal("w3"), Signal::Input);
+        let system = s.system().unwrap();
+        let spec = s.spec(&system);
+        assert_eq!(
+            spec.signals.get("w3"),
+            Some(&crate::scene::SignalClass::TimeVarying)
+        );
+
+        let bad = GOOD.replace(
+            r#"w3 = { kind = "spin-up", final = 6.0, ramp_time = 15.0 }"#,
+            r#"w3 = { kind = "input", value = 1.0 }"#,
+        );
+        let e = Scene::parse(&bad, "in.toml", Path::new(".")).unwrap_err();
+        assert!(e.to_string().contains("motion.w3.value"), "{e}");
+        assert!(
+            e.to_string().contains("not a parameter of kind \"input\""),
+            "{e}"
+        );
     }
 }

@@ -41,6 +41,7 @@ fn motion_text(motion: &[(String, Signal)]) -> String {
                 frequency,
             } => format!("{n} = {amplitude} sin {frequency} t"),
             Signal::Table { file, .. } => format!("{n} = table {}", file.display()),
+            Signal::Input => format!("{n} = input (held at zero)"),
         })
         .collect();
     if parts.is_empty() {

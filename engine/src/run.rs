@@ -305,7 +305,8 @@ impl RowSink for Collect<'_> {
 /// A table that the runtime's spline refuses.
 pub fn profile(sig: &Signal) -> Result<Profile, String> {
     Ok(match sig {
-        Signal::Zero => Profile::Zero,
+        // An input has no outside to read it from here: held at zero.
+        Signal::Zero | Signal::Input => Profile::Zero,
         Signal::Constant { value } => Profile::Constant { value: *value },
         Signal::Ramp { rate } => Profile::ramp(*rate),
         Signal::SpinUp {
