@@ -59,7 +59,11 @@ fn an_unwritable_output_is_an_error_that_leaves_nothing() {
         assert!(!ok, "{target}");
         assert!(err.contains("cannot write"), "{err}");
         assert!(err.contains(out.to_str().unwrap()), "{err}");
-        assert_eq!(entries(&dir), ["file", "folder"], "{target}: something was left");
+        assert_eq!(
+            entries(&dir),
+            ["file", "folder"],
+            "{target}: something was left"
+        );
         assert!(entries(&dir.join("folder")).is_empty());
     }
     assert_eq!(std::fs::read_to_string(dir.join("file")).unwrap(), "keep");
@@ -71,7 +75,13 @@ fn a_time_varying_scene_without_at_writes_nothing() {
     let dir = scratch("varying");
     let out = dir.join("ss.json");
     let out_s = out.to_str().unwrap();
-    let base = ["export", "state-space", "examples/scenes/spin-up-ts15.toml", "-o", out_s];
+    let base = [
+        "export",
+        "state-space",
+        "examples/scenes/spin-up-ts15.toml",
+        "-o",
+        out_s,
+    ];
     let (ok, err) = kanegen(&base);
     assert!(!ok);
     assert!(err.contains("`w3` varies in time (spin-up)"), "{err}");

@@ -223,14 +223,18 @@ mod tests {
 
     #[test]
     fn a_failed_rename_leaves_no_temporary() {
-        let dir = std::env::temp_dir().join(format!("kanegen-atomic-rename-{}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("kanegen-atomic-rename-{}", std::process::id()));
         fs::create_dir_all(dir.join("folder")).unwrap();
         // The destination is a folder: the text is written, the rename fails.
         assert!(write(&dir.join("folder"), b"text").is_err());
         let tmp = AtomicPath::new(&dir.join("folder"));
         fs::write(tmp.path(), b"text").unwrap();
         assert!(tmp.commit().is_err());
-        let left: Vec<_> = fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let left: Vec<_> = fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(left, ["folder"], "no temporary left");
         fs::remove_dir_all(&dir).unwrap();
     }

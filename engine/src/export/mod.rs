@@ -72,7 +72,14 @@ mod tests {
         ];
         assert_eq!(
             state_names(&layout),
-            ["s[0]", "u2[0]", "u2[1]", "der(s[0])", "der(u2[0])", "der(u2[1])"]
+            [
+                "s[0]",
+                "u2[0]",
+                "u2[1]",
+                "der(s[0])",
+                "der(u2[0])",
+                "der(u2[1])"
+            ]
         );
         assert_eq!(
             input_names(&[(2, "w3".into())]),

@@ -208,7 +208,12 @@ pub fn state_space(scene: &Scene, at: Option<f64>) -> Result<StateSpace, Error> 
     if at.is_none() && !varying.is_empty() {
         let list: Vec<String> = varying
             .iter()
-            .map(|name| format!("`{name}` varies in time ({})", kind_name(&scene.signal(name))))
+            .map(|name| {
+                format!(
+                    "`{name}` varies in time ({})",
+                    kind_name(&scene.signal(name))
+                )
+            })
             .collect();
         return Err(here(&format!(
             "{}: state-space needs a time-invariant scene; give `--at TIME` to freeze the coefficients at one time (a frozen-time linearization)",
@@ -340,7 +345,12 @@ impl StateSpace {
         for (key, value) in scalars {
             parts.push(format!("  {}: {}", to_string(key)?, to_string(&value)?));
         }
-        for (key, m) in [("A", &self.a), ("B", &self.b), ("C", &self.c), ("D", &self.d)] {
+        for (key, m) in [
+            ("A", &self.a),
+            ("B", &self.b),
+            ("C", &self.c),
+            ("D", &self.d),
+        ] {
             let r = rows(m);
             let body = if r.is_empty() {
                 "[]".to_string()
