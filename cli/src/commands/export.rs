@@ -53,8 +53,15 @@ pub enum ExportCommand {
 pub fn run(cmd: &ExportCommand) -> Result<(), CliError> {
     match cmd {
         ExportCommand::Fmu { scene, output } => {
+            let started = std::time::Instant::now();
             let scene = Scene::load(scene)?;
-            export::fmu::fmu(&scene, output)
+            export::fmu::fmu(&scene, output)?;
+            eprintln!(
+                "wrote {} ({:.2} s)",
+                output.display(),
+                started.elapsed().as_secs_f64()
+            );
+            Ok(())
         }
         ExportCommand::C { scene, output } => {
             let scene = Scene::load(scene)?;
