@@ -389,8 +389,7 @@ fn real(v: f64) -> String {
 
 /// `modelDescription.xml`. Value references as in `fmu.c`: states, their
 /// derivatives, outputs, constants, inputs; the variables are listed in that
-/// order, so a variable's index (1-based, for `ModelStructure`) is its value
-/// reference plus one.
+/// order.
 #[must_use]
 pub fn model_description(layout: &Layout, info: &FmuInfo, guid: &str) -> String {
     let id = xml_escape(&info.model_identifier);
@@ -431,44 +430,75 @@ pub fn model_description(layout: &Layout, info: &FmuInfo, guid: &str) -> String 
         real(DEFAULT_RTOL),
         real(info.step_size)
     );
-    let mut vr = 0usize;
-    let mut var = |x: &mut String, name: &str, attrs: &str, desc: &str, real_attrs: &str| {
+    // A state's derivative is another state when the kernel says so by name
+    // (x = [q; qdot], and qdot's names are `der(q)`): that state carries the
+    // `derivative` attribute, as a Modelica tool exports a second-order
+    // system. Only the others get a variable of their own, `der(NAME)`, at
+    // value reference N + i (references need not be contiguous).
+    let state_index: std::collections::HashMap<&str, usize> = layout
+        .states
+        .iter()
+        .enumerate()
+        .map(|(i, (name, _))| (name.as_str(), i))
+        .collect();
+    let derivative_state: Vec<Option<usize>> = layout
+        .states
+        .iter()
+        .map(|(name, _)| state_index.get(format!("der({name})").as_str()).copied())
+        .collect();
+    let mut index = 0usize;
+    let mut var = |x: &mut String, name: &str, vr: usize, attrs: &str, desc: &str, real_attrs: &str| {
         let _ = writeln!(
             x,
             r#"    <ScalarVariable name="{}" valueReference="{vr}" description="{}" {attrs}><Real{real_attrs}/></ScalarVariable>"#,
             xml_escape(name),
             xml_escape(desc)
         );
-        vr += 1;
+        index += 1;
+        index
     };
-    for (name, x0) in &layout.states {
-        var(
+    // The variable index of each state and of each state's derivative.
+    let mut state_var = vec![0usize; n];
+    let mut deriv_var = vec![0usize; n];
+    for (j, (name, x0)) in layout.states.iter().enumerate() {
+        let of = derivative_state.iter().position(|d| *d == Some(j));
+        let derivative = of.map_or(String::new(), |i| format!(r#" derivative="{}""#, i + 1));
+        state_var[j] = var(
             &mut x,
             name,
+            j,
             r#"causality="local" variability="continuous" initial="exact""#,
             "state",
-            &format!(r#" start="{}""#, real(*x0)),
+            &format!(r#" start="{}"{derivative}"#, real(*x0)),
         );
     }
     for (i, (name, _)) in layout.states.iter().enumerate() {
-        var(
+        if let Some(j) = derivative_state[i] {
+            deriv_var[i] = state_var[j];
+            continue;
+        }
+        deriv_var[i] = var(
             &mut x,
             &format!("der({name})"),
+            n + i,
             r#"causality="local" variability="continuous" initial="calculated""#,
             "state derivative",
-            &format!(r#" derivative="{}""#, i + 1),
+            &format!(r#" derivative="{}""#, state_var[i]),
         );
     }
-    for name in &layout.outputs {
-        var(
+    let mut outputs = Vec::new();
+    for (k, name) in layout.outputs.iter().enumerate() {
+        outputs.push(var(
             &mut x,
             name,
+            2 * n + k,
             r#"causality="output" variability="continuous" initial="calculated""#,
             "output",
             "",
-        );
+        ));
     }
-    for (name, v) in &layout.constants {
+    let nc = layout.constants.len();
+    for (k, (name, v)) in layout.constants.iter().enumerate() {
         let attrs = if layout.constants_tunable {
             r#"causality="parameter" variability="fixed" initial="exact""#
         } else {
@@ -477,23 +507,24 @@ pub fn model_description(layout: &Layout, info: &FmuInfo, guid: &str) -> String 
         var(
             &mut x,
             name,
+            2 * n + layout.outputs.len() + k,
             attrs,
             "model constant",
             &format!(r#" start="{}""#, real(*v)),
         );
     }
-    for name in &layout.inputs {
+    for (k, name) in layout.inputs.iter().enumerate() {
         var(
             &mut x,
             name,
+            2 * n + layout.outputs.len() + nc + k,
             r#"causality="input" variability="continuous""#,
             "input signal",
             r#" start="0.0""#,
         );
     }
     let _ = writeln!(x, "  </ModelVariables>\n  <ModelStructure>");
-    let outputs: Vec<usize> = (0..layout.outputs.len()).map(|i| 2 * n + i + 1).collect();
-    let derivatives: Vec<usize> = (0..n).map(|i| n + i + 1).collect();
+    let derivatives = deriv_var;
     let list = |x: &mut String, tag: &str, idx: &[usize]| {
         if idx.is_empty() {
             return;
@@ -506,9 +537,13 @@ pub fn model_description(layout: &Layout, info: &FmuInfo, guid: &str) -> String 
     };
     list(&mut x, "Outputs", &outputs);
     list(&mut x, "Derivatives", &derivatives);
-    // Initial unknowns: the outputs and derivatives (initial="calculated"),
-    // in ascending index order.
-    let mut initial: Vec<usize> = derivatives.clone();
+    // Initial unknowns: the outputs and the derivatives that are not states
+    // (initial="calculated"), in ascending index order.
+    let mut initial: Vec<usize> = derivatives
+        .iter()
+        .copied()
+        .filter(|d| !state_var.contains(d))
+        .collect();
     initial.extend(&outputs);
     initial.sort_unstable();
     list(&mut x, "InitialUnknowns", &initial);
