@@ -155,7 +155,10 @@ fn built() -> (tempfile::TempDir, PathBuf, Vec<(String, Vec<u8>)>) {
 }
 
 fn run(driver: &Path, mode: &str) -> String {
-    let out = Command::new(driver).arg(mode).output().expect("driver runs");
+    let out = Command::new(driver)
+        .arg(mode)
+        .output()
+        .expect("driver runs");
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(out.status.success(), "driver {mode} failed:\n{text}");
     text
@@ -321,6 +324,9 @@ fn a_compiler_failure_shows_its_messages() {
     let err = build(&files, &info(), &out, &strict()).expect_err("bad C");
     let msg = format!("{err}\n{}", err.detail.join("\n"));
     assert!(msg.contains("failed on the kernel kg.c"), "{msg}");
-    assert!(msg.contains("error"), "the compiler's stderr is shown: {msg}");
+    assert!(
+        msg.contains("error"),
+        "the compiler's stderr is shown: {msg}"
+    );
     assert_eq!(std::fs::read_dir(dir.path()).expect("ls").count(), 0);
 }

@@ -32,8 +32,14 @@ const DESCRIBE_C: &str = include_str!("fmi2/describe.c");
 /// The standard FMI 2.0 headers (2-clause BSD, Modelica Association).
 const HEADERS: [(&str, &str); 3] = [
     ("fmi2Functions.h", include_str!("fmi2/fmi2Functions.h")),
-    ("fmi2FunctionTypes.h", include_str!("fmi2/fmi2FunctionTypes.h")),
-    ("fmi2TypesPlatform.h", include_str!("fmi2/fmi2TypesPlatform.h")),
+    (
+        "fmi2FunctionTypes.h",
+        include_str!("fmi2/fmi2FunctionTypes.h"),
+    ),
+    (
+        "fmi2TypesPlatform.h",
+        include_str!("fmi2/fmi2TypesPlatform.h"),
+    ),
 ];
 /// The prefix of the kernel inside the FMU (what `fmu.c` includes).
 pub const PREFIX: &str = "kg";
@@ -139,7 +145,12 @@ pub fn platform() -> Result<(&'static str, &'static str), Error> {
 ///
 /// # Errors
 /// As [`fmu`].
-pub fn build(files: &CFiles, info: &FmuInfo, out: &Path, options: &FmuOptions) -> Result<(), Error> {
+pub fn build(
+    files: &CFiles,
+    info: &FmuInfo,
+    out: &Path,
+    options: &FmuOptions,
+) -> Result<(), Error> {
     if files.header_name != format!("{PREFIX}.h") || files.source_name != format!("{PREFIX}.c") {
         return Err(Error::new(format!(
             "export fmu: the kernel must be emitted with prefix `{PREFIX}` (got {} and {})",
@@ -178,7 +189,11 @@ pub fn build(files: &CFiles, info: &FmuInfo, out: &Path, options: &FmuOptions) -
     // The kernel once, position-independent, for both the describer and
     // the shared library.
     cc.run(d, &["-c", "kg.c", "-o", "kg.o", "-fPIC"], "the kernel kg.c")?;
-    cc.run(d, &["describe.c", "kg.o", "-o", "describe", "-lm"], "describe.c")?;
+    cc.run(
+        d,
+        &["describe.c", "kg.o", "-o", "describe", "-lm"],
+        "describe.c",
+    )?;
     let layout = describe(&d.join("describe"))?;
     // The GUID hashes everything that defines the FMU except itself.
     let template = model_description(&layout, info, "{GUID}");
@@ -202,7 +217,12 @@ pub fn build(files: &CFiles, info: &FmuInfo, out: &Path, options: &FmuOptions) -
     )?;
     let binary = std::fs::read(d.join(&lib))
         .map_err(|e| Error::new(format!("export fmu: cannot read the built {lib}: {e}")))?;
-    let zipped = zip_fmu(&xml, &format!("binaries/{platform}/{lib}"), &binary, &sources)?;
+    let zipped = zip_fmu(
+        &xml,
+        &format!("binaries/{platform}/{lib}"),
+        &binary,
+        &sources,
+    )?;
     file.write_all(&zipped)
         .and_then(|()| file.commit())
         .map_err(|e| Error::new(format!("{}: cannot write the FMU: {e}", out.display())))
@@ -286,7 +306,11 @@ impl Compiler {
             .lines()
             .map(str::to_string)
             .collect();
-        detail.extend(String::from_utf8_lossy(&out.stdout).lines().map(str::to_string));
+        detail.extend(
+            String::from_utf8_lossy(&out.stdout)
+                .lines()
+                .map(str::to_string),
+        );
         Err(Error::with_detail(
             format!(
                 "export fmu: the C compiler {} failed on {what} ({})",
@@ -341,7 +365,9 @@ pub fn parse_layout(text: &str) -> Result<Layout, Error> {
     let mut ended = false;
     let mut lines = text.lines();
     if lines.next() != Some("kanegen-describe 1") {
-        return Err(Error::new("export fmu: the kernel describer printed no header"));
+        return Err(Error::new(
+            "export fmu: the kernel describer printed no header",
+        ));
     }
     for line in lines {
         let (key, rest) = line.split_once(' ').unwrap_or((line, ""));
@@ -362,7 +388,9 @@ pub fn parse_layout(text: &str) -> Result<Layout, Error> {
         }
     }
     if !ended {
-        return Err(Error::new("export fmu: the kernel describer's output is cut short"));
+        return Err(Error::new(
+            "export fmu: the kernel describer's output is cut short",
+        ));
     }
     Ok(l)
 }
@@ -447,7 +475,12 @@ pub fn model_description(layout: &Layout, info: &FmuInfo, guid: &str) -> String 
         .map(|(name, _)| state_index.get(format!("der({name})").as_str()).copied())
         .collect();
     let mut index = 0usize;
-    let mut var = |x: &mut String, name: &str, vr: usize, attrs: &str, desc: &str, real_attrs: &str| {
+    let mut var = |x: &mut String,
+                   name: &str,
+                   vr: usize,
+                   attrs: &str,
+                   desc: &str,
+                   real_attrs: &str| {
         let _ = writeln!(
             x,
             r#"    <ScalarVariable name="{}" valueReference="{vr}" description="{}" {attrs}><Real{real_attrs}/></ScalarVariable>"#,
@@ -578,7 +611,8 @@ fn zip_fmu(
     sources: &[(String, String)],
 ) -> Result<Vec<u8>, Error> {
     use zip::write::SimpleFileOptions;
-    let zerr = |e: zip::result::ZipError| Error::new(format!("export fmu: cannot zip the FMU: {e}"));
+    let zerr =
+        |e: zip::result::ZipError| Error::new(format!("export fmu: cannot zip the FMU: {e}"));
     let ioerr = |e: std::io::Error| Error::new(format!("export fmu: cannot zip the FMU: {e}"));
     let mut w = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
     let opts = SimpleFileOptions::default()
@@ -609,11 +643,15 @@ impl Fnv128 {
     fn update(&mut self, bytes: &[u8]) {
         for &b in bytes {
             self.0 ^= u128::from(b);
-            self.0 = self.0.wrapping_mul(0x0000_0000_0100_0000_0000_0000_0000_013b);
+            self.0 = self
+                .0
+                .wrapping_mul(0x0000_0000_0100_0000_0000_0000_0000_013b);
         }
         // A separator, so that ("ab", "c") and ("a", "bc") differ.
         self.0 ^= 0xff;
-        self.0 = self.0.wrapping_mul(0x0000_0000_0100_0000_0000_0000_0000_013b);
+        self.0 = self
+            .0
+            .wrapping_mul(0x0000_0000_0100_0000_0000_0000_0000_013b);
     }
 
     fn guid(&self) -> String {
@@ -636,5 +674,7 @@ impl Fnv128 {
 /// As [`platform`].
 pub fn binary_path(model_identifier: &str) -> Result<PathBuf, Error> {
     let (p, ext) = platform()?;
-    Ok(PathBuf::from(format!("binaries/{p}/{model_identifier}.{ext}")))
+    Ok(PathBuf::from(format!(
+        "binaries/{p}/{model_identifier}.{ext}"
+    )))
 }
