@@ -23,8 +23,9 @@
 //! ([`kanegen_runtime::kernels`]); with run-time beam properties everything
 //! is assembled once in the constructor through the runtime's quadrature.
 
+use crate::plan::{Contribution, Factors, MotionGroup, MotionPlan, Poly, Slot, signal_vars};
 use crate::scene::SignalClass;
-use crate::specialize::{Specialized, fold_monomial, render_term, signal_name};
+use crate::specialize::{Specialized, signal_name};
 use kanegen_runtime::generic::{OutputMatrix, TermMatrix};
 use kanegen_runtime::ir::{
     CoordRef, DerivedSystem, Domain, EquationFamily, FieldInfo, Index, Integrand, Kernel,
@@ -157,48 +158,11 @@ pub struct EmittedKernel {
     pub summary: KernelSummary,
 }
 
-type Factors = Vec<(SignalRef, u32)>;
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
-enum Slot {
-    K,
-    G,
-    F,
-}
-
 impl Group {
     fn is_const(&self) -> bool {
         self.poly.len() == 1 && self.poly[0].0.is_empty()
     }
 }
-
-impl Slot {
-    fn prefix(self) -> &'static str {
-        match self {
-            Slot::K => "K",
-            Slot::G => "G",
-            Slot::F => "F",
-        }
-    }
-}
-
-#[derive(Clone, Debug)]
-struct Contribution {
-    e: usize,
-    t: usize,
-    row: usize,
-    col: Option<usize>,
-    coeff: f64,
-    params: Factors,
-    what: String,
-}
-
-/// A polynomial in the time-varying signals: `(factors, coefficient)`,
-/// normalized so that the first coefficient is 1.
-type Poly = Vec<(Factors, f64)>;
-
-/// Ordering key of a [`Poly`] (coefficients by their bits).
-type PolyKey = Vec<(Factors, u64)>;
 
 #[derive(Clone, Debug)]
 struct Group {
@@ -305,58 +269,17 @@ pub fn camel_case(name: &str) -> String {
     out
 }
 
-fn sanitize(name: &str) -> String {
-    let s: String = name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() {
-                c.to_ascii_lowercase()
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    if s.chars().next().is_none_or(|c| c.is_ascii_digit()) {
-        format!("s_{s}")
-    } else {
-        s
-    }
-}
-
 impl<'s> Plan<'s> {
     fn new(spec: &'s Specialized, opts: &EmitOptions<'s>) -> Result<Plan<'s>, EmitError> {
         let sys = &spec.system;
-        let model = sys.model.clone();
-        let counts = spec.modes.clone();
-        let mut offsets = Vec::new();
-        let mut n = 0;
-        for c in &counts {
-            offsets.push(n);
-            n += c;
-        }
-        if n == 0 {
-            return Err(EmitError::Empty {
-                model,
-                scene: spec.scene.name.clone(),
-            });
-        }
-        let field_index = |name: &str| sys.fields.iter().position(|f| f.name == name);
-        // Signal positions are `u8` in the term table: no factor can refer
-        // beyond 256 signals.
-        let signal_vars: Vec<[String; 2]> = (0..=u8::MAX)
-            .take(sys.signals.len())
-            .map(|k| {
-                [0u8, 1].map(|d| {
-                    sanitize(&signal_name(
-                        &sys.signals,
-                        &SignalRef {
-                            signal: k,
-                            derivative: d,
-                        },
-                    ))
-                })
-            })
-            .collect();
+        let MotionPlan {
+            counts,
+            offsets,
+            n,
+            mass,
+            groups,
+        } = MotionPlan::new(spec)?;
+        let signal_vars = signal_vars(sys);
         let mut params = Vec::new();
         for (k, class) in spec.signal_classes.iter().enumerate() {
             let d = match class {
@@ -371,87 +294,6 @@ impl<'s> Plan<'s> {
             });
         }
 
-        let mut mass = Vec::new();
-        let mut groups: BTreeMap<PolyKey, BTreeMap<Slot, Vec<Contribution>>> = BTreeMap::new();
-        groups
-            .entry(vec![(Vec::new(), 1.0f64.to_bits())])
-            .or_default();
-        for (e, eq) in sys.equations.iter().enumerate() {
-            let Some(row) = field_index(&eq.field) else {
-                continue;
-            };
-            for (t, term) in eq.terms.iter().enumerate() {
-                let what = render_term(&eq.field, term, &sys.signals);
-                let col = match &term.coordinate {
-                    None => None,
-                    Some(c) => field_index(&c.field),
-                };
-                let slot = match &term.coordinate {
-                    None => Some(Slot::F),
-                    Some(c) => match c.order {
-                        0 => Some(Slot::K),
-                        1 => Some(Slot::G),
-                        2 => None,
-                        order => {
-                            return Err(EmitError::UnsupportedOrder { model, what, order });
-                        }
-                    },
-                };
-                // Fold the scene's known values; merge monomials that now
-                // share their run-time factors.
-                let mut folded: BTreeMap<(Factors, Factors), f64> = BTreeMap::new();
-                for m in &term.motion.terms {
-                    let f = fold_monomial(m, &spec.signal_classes);
-                    if f.coeff != 0.0 {
-                        *folded.entry((f.parameters, f.varying)).or_default() += f.coeff;
-                    }
-                }
-                folded.retain(|_, c| *c != 0.0);
-                let contribution = |coeff: f64, params: Factors| Contribution {
-                    e,
-                    t,
-                    row,
-                    col,
-                    coeff,
-                    params,
-                    what: what.clone(),
-                };
-                let Some(slot) = slot else {
-                    for ((p, v), c) in folded {
-                        if !(v.is_empty() && p.is_empty()) {
-                            return Err(EmitError::NonConstantMass { model, term: what });
-                        }
-                        mass.push(contribution(c, p));
-                    }
-                    continue;
-                };
-                let param_free = folded.keys().all(|(p, _)| p.is_empty());
-                if folded.len() > 1 && param_free {
-                    // One group for the whole polynomial: a term costs one
-                    // matrix, however many monomials its factor has.
-                    let lead = *folded.values().next().unwrap_or(&1.0);
-                    let key: PolyKey = folded
-                        .iter()
-                        .map(|((_, v), c)| (v.clone(), (c / lead).to_bits()))
-                        .collect();
-                    groups
-                        .entry(key)
-                        .or_default()
-                        .entry(slot)
-                        .or_default()
-                        .push(contribution(lead, Vec::new()));
-                } else {
-                    for ((p, v), c) in folded {
-                        groups
-                            .entry(vec![(v, 1.0f64.to_bits())])
-                            .or_default()
-                            .entry(slot)
-                            .or_default()
-                            .push(contribution(c, p));
-                    }
-                }
-            }
-        }
         let mut plan = Plan {
             spec,
             counts,
@@ -466,11 +308,7 @@ impl<'s> Plan<'s> {
             type_name: opts.type_name.clone(),
         };
         let mut polys = 0;
-        for (key, slots) in groups {
-            let poly: Poly = key
-                .into_iter()
-                .map(|(f, c)| (f, f64::from_bits(c)))
-                .collect();
+        for MotionGroup { poly, slots } in groups {
             let name = if poly.len() == 1 {
                 plan.suffix(&poly[0].0)
             } else {

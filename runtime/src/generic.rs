@@ -26,6 +26,7 @@ use nalgebra::{Cholesky, DMatrix, DVector, Dyn, LU};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex, OnceLock};
 
+pub mod separate;
 mod structured;
 use structured::{Builder, Slot, Structured};
 

@@ -432,6 +432,13 @@ impl TableProfile {
         }
     }
 
+    /// The spline's slopes at the knots (what, with the knots, defines each
+    /// cubic Hermite piece; exporters rebuild the same spline from them).
+    #[must_use]
+    pub fn slopes(&self) -> &[f64] {
+        &self.slopes
+    }
+
     /// Interval index `i` with `times[i] <= t < times[i+1]`, or `None` outside.
     fn locate(&self, t: f64) -> Option<usize> {
         let n = self.times.len();

@@ -60,8 +60,8 @@ pub fn run(cmd: &ExportCommand) -> Result<(), CliError> {
             let scene = Scene::load(scene)?;
             let prefix = scene.ident();
             let files = export::c::c_files(&scene, &prefix)?;
-            let _ = (files, output);
-            Err(CliError::new("export c: not built yet"))
+            export::c::write_files(&files, output)?;
+            Ok(())
         }
         ExportCommand::StateSpace { scene, output, at } => {
             let scene = Scene::load(scene)?;
