@@ -167,6 +167,8 @@ struct Init<'a> {
     data: String,
     count: usize,
     model: String,
+    /// Emitted matrices by their bits, so that equal ones are stored once.
+    seen: std::collections::BTreeMap<Vec<u64>, String>,
 }
 
 impl Init<'_> {
@@ -227,10 +229,17 @@ impl Init<'_> {
         if v.iter().all(|x| *x == 0.0) {
             return Ok(String::new());
         }
-        let name = format!("{}_n{}", self.prefix, self.count);
-        self.count += 1;
-        self.data
-            .push_str(&double_array(&format!("static const double {name}"), &v));
+        let key: Vec<u64> = v.iter().map(|x| x.to_bits()).collect();
+        let name = if let Some(name) = self.seen.get(&key) {
+            name.clone()
+        } else {
+            let name = format!("{}_n{}", self.prefix, self.count);
+            self.count += 1;
+            self.data
+                .push_str(&double_array(&format!("static const double {name}"), &v));
+            self.seen.insert(key, name.clone());
+            name
+        };
         let scale = scale_expr(coeff * p.coeff, p, self.names).map_err(|message| {
             EmitError::KernelValue {
                 model: self.model.clone(),
@@ -528,6 +537,7 @@ pub fn emit_c(x: &CExport<'_>) -> Result<CSource, EmitError> {
         data: String::new(),
         count: 0,
         model: model.clone(),
+        seen: std::collections::BTreeMap::new(),
     };
     let mut mass_code = String::new();
     for c in &plan.mass {

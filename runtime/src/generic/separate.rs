@@ -230,6 +230,13 @@ fn expand(integrand: &Integrand) -> Vec<Piece> {
     pieces
 }
 
+/// `coeff * prod constant^power`, the scaling of one expanded piece.
+type Scaling = (f64, Vec<(String, i32)>);
+
+/// A term's (or output term's) expanded pieces by the transformed system's
+/// `(family or output, term)`: the original term and the piece's scaling.
+type PieceMap = BTreeMap<(usize, usize), (usize, Scaling)>;
+
 /// The name of the domain's end when it is a single constant (`L`).
 fn domain_end(system: &DerivedSystem) -> Option<String> {
     match system.domain_upper.terms.as_slice() {
@@ -249,18 +256,18 @@ fn expand_kernel(
     kernel: &Kernel,
     system: &DerivedSystem,
     end: &str,
-) -> Result<Vec<(f64, Vec<(String, i32)>, Kernel)>, NotSeparable> {
+) -> Result<Vec<(Scaling, Kernel)>, Box<NotSeparable>> {
     let own = match &kernel.domain {
         Domain::Integral => 1,
         Domain::Point { at } => {
             if !(at.terms.is_empty() || *at == system.domain_upper) {
-                return Err(NotSeparable {
+                return Err(Box::new(NotSeparable {
                     constant: end.to_owned(),
                     kernel: Some(kernel.clone()),
                     reason: format!(
                         "a point kernel sits at a position other than 0 or the domain's end `{end}`"
                     ),
-                });
+                }));
             }
             0
         }
@@ -271,8 +278,7 @@ fn expand_kernel(
             *p.constants.entry(end.to_owned()).or_default() += p.length + own;
             let constants = p.constants.into_iter().filter(|(_, e)| *e != 0).collect();
             (
-                p.coeff,
-                constants,
+                (p.coeff, constants),
                 Kernel {
                     domain: kernel.domain.clone(),
                     integrand: p.integrand,
@@ -318,16 +324,16 @@ pub fn separate(
     }
     let mut unit = system.clone();
     // (equation, new term) -> (original term, coeff, constants)
-    let mut term_map: BTreeMap<(usize, usize), (usize, f64, Vec<(String, i32)>)> = BTreeMap::new();
+    let mut term_map = PieceMap::new();
     for (e, family) in system.equations.iter().enumerate() {
         let mut terms = Vec::new();
         for (t, term) in family.terms.iter().enumerate() {
             let pieces = match expand_kernel(&term.kernel, system, &end) {
                 Ok(p) => p,
-                Err(n) => return Ok(Err(n)),
+                Err(n) => return Ok(Err(*n)),
             };
-            for (coeff, constants, kernel) in pieces {
-                term_map.insert((e, terms.len()), (t, coeff, constants));
+            for (scaling, kernel) in pieces {
+                term_map.insert((e, terms.len()), (t, scaling));
                 let mut u = term.clone();
                 u.kernel = kernel;
                 terms.push(u);
@@ -335,17 +341,16 @@ pub fn separate(
         }
         unit.equations[e].terms = terms;
     }
-    let mut output_map: BTreeMap<(usize, usize), (usize, f64, Vec<(String, i32)>)> =
-        BTreeMap::new();
+    let mut output_map = PieceMap::new();
     for (o, output) in system.outputs.iter().enumerate() {
         let mut terms = Vec::new();
         for (t, term) in output.terms.iter().enumerate() {
             let pieces = match expand_kernel(&term.kernel, system, &end) {
                 Ok(p) => p,
-                Err(n) => return Ok(Err(n)),
+                Err(n) => return Ok(Err(*n)),
             };
-            for (coeff, constants, kernel) in pieces {
-                output_map.insert((o, terms.len()), (t, coeff, constants));
+            for (scaling, kernel) in pieces {
+                output_map.insert((o, terms.len()), (t, scaling));
                 let mut u = term.clone();
                 u.kernel = kernel;
                 terms.push(u);
@@ -372,7 +377,7 @@ pub fn separate(
         })
         .collect();
     for m in term_matrices(&unit, &unit_params)? {
-        let Some((t, coeff, constants)) = term_map.get(&(m.equation, m.term)) else {
+        let Some((t, (coeff, constants))) = term_map.get(&(m.equation, m.term)) else {
             continue;
         };
         if let Some(s) = terms
@@ -396,7 +401,7 @@ pub fn separate(
         })
         .collect();
     for m in output_matrices(&unit, &unit_params)? {
-        let Some((t, coeff, constants)) = output_map.get(&(m.output, m.term)) else {
+        let Some((t, (coeff, constants))) = output_map.get(&(m.output, m.term)) else {
             continue;
         };
         if let Some(s) = outputs
