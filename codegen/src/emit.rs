@@ -7,7 +7,7 @@
 //! For each kept field `a` with `n_a` modes, the coordinates `q_a` sit at a
 //! fixed offset of `q` (`n = sum n_a`), and the state is `y = [q; qdot]`
 //! (`N = 2 n`). Every surviving term's motion factor is split into
-//! monomials; the scene's known values are folded in ([`fold_monomial`]);
+//! monomials; the scene's known values are folded in ([`crate::specialize::fold_monomial`]);
 //! monomials are grouped by their time-varying part (`1`, `w3`, `w3^2`,
 //! `dw3`, ...). Each group `g` gets the physical matrices `K_g` (multiplying
 //! `q`), `G_g` (multiplying `qdot`) and `F_g` (forcing), and the

@@ -5,7 +5,7 @@
 //!
 //! The model is linear in the state `x = [q; qdot]`:
 //! `dx/dt = A(t, u) x + b(t, u)`. The motion groups are those of the Rust
-//! emitter ([`crate::plan`]): `qdd = sum_g c_g(t, u) (A_g x + B_g)` with
+//! emitter (the crate's shared planning, `plan.rs`): `qdd = sum_g c_g(t, u) (A_g x + B_g)` with
 //! `A_g = -M^-1 [K_g G_g]` and `B_g = M^-1 F_g`, computed once by
 //! `PREFIX_init` for the constants it is given. Every physical matrix is a
 //! sum of unit-body matrices `N_m` (emitted as `static const` data) times a
