@@ -23,6 +23,9 @@ fn fixture_files() -> CFiles {
         header: read("kg.h"),
         source_name: "kg.c".into(),
         source: read("kg.c"),
+        // The fixture defines KG_CONSTANTS_TUNABLE 1 (the XML reads it from
+        // the compiled kernel, not from this flag).
+        tunable: true,
     }
 }
 
