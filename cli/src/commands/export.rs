@@ -55,15 +55,22 @@ pub enum ExportCommand {
 pub fn run(cmd: &ExportCommand) -> Result<(), CliError> {
     match cmd {
         ExportCommand::Fmu { scene, output } => {
+            let started = std::time::Instant::now();
             let scene = Scene::load(scene)?;
-            export::fmu::fmu(&scene, output)
+            export::fmu::fmu(&scene, output)?;
+            eprintln!(
+                "wrote {} ({:.2} s)",
+                output.display(),
+                started.elapsed().as_secs_f64()
+            );
+            Ok(())
         }
         ExportCommand::C { scene, output } => {
             let scene = Scene::load(scene)?;
             let prefix = scene.ident();
             let files = export::c::c_files(&scene, &prefix)?;
-            let _ = (files, output);
-            Err(CliError::new("export c: not built yet"))
+            export::c::write_files(&files, output)?;
+            Ok(())
         }
         ExportCommand::StateSpace { scene, output, at } => {
             let scene = Scene::load(scene)?;
