@@ -15,7 +15,9 @@
 use kanegen_engine::Scene;
 use kanegen_engine::export::c::{c_files, write_files};
 use kanegen_engine::run::{Specialize, assemble_with};
+use kanegen_runtime::generic::{GenericSystem, Parameters};
 use kanegen_runtime::nalgebra::{DMatrix, DVector};
+use kanegen_runtime::profile::Profile;
 use kanegen_runtime::system::FirstOrderSystem;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -146,6 +148,20 @@ fn close(what: &str, c: &[f64], r: &[f64]) {
 /// against the Rust system of `reference` (the same scene with those
 /// constants), at random states and times in `[0, t_max]`.
 fn compare(scene: &Scene, reference: &Scene, constants: Option<&[f64]>, name: &str, t_max: f64) {
+    compare_with_inputs(scene, reference, constants, name, t_max, &[]);
+}
+
+/// [`compare`] with input signals: the C reads each named signal's value and
+/// rate from `u`; the Rust reference gets them as constant-rate ramps
+/// `value(t) = v + r (t - t_k)`, evaluated at `t_k` (same value and rate).
+fn compare_with_inputs(
+    scene: &Scene,
+    reference: &Scene,
+    constants: Option<&[f64]>,
+    name: &str,
+    t_max: f64,
+    inputs: &[&str],
+) {
     let exe = build(scene, name);
     let a = assemble_with(reference, Specialize::Scene).expect("assemble");
     let sys = &a.system;
@@ -177,12 +193,13 @@ fn compare(scene: &Scene, reference: &Scene, constants: Option<&[f64]>, name: &s
             t_max * (0.5 + 0.5 * rng.next())
         };
         let x: Vec<f64> = (0..ns).map(|_| 0.1 * rng.next()).collect();
+        let u: Vec<f64> = (0..2 * inputs.len()).map(|_| 2.0 * rng.next()).collect();
         input.push_str(&format!("{t:e}"));
-        for v in &x {
+        for v in x.iter().chain(&u) {
             input.push_str(&format!(" {v:e}"));
         }
         input.push('\n');
-        records.push((t, x));
+        records.push((t, x, u));
     }
     let mut child = Command::new(&exe)
         .stdin(Stdio::piped())
@@ -206,8 +223,39 @@ fn compare(scene: &Scene, reference: &Scene, constants: Option<&[f64]>, name: &s
     let no = sys.evaluate_outputs(&DVector::zeros(ns)).len();
     let per = ns + ns * ns + no;
     assert_eq!(nums.len(), 1 + per * records.len(), "{name}: output count");
-    for (k, (t, x)) in records.iter().enumerate() {
+    for (k, (t, x, u)) in records.iter().enumerate() {
         let base = 1 + k * per;
+        let held;
+        let sys = if inputs.is_empty() {
+            sys
+        } else {
+            // The scene's motion with each input replaced by a ramp through
+            // (t, value) with the input's rate: same value and rate at t.
+            let mut motion = kanegen_engine::run::motion(reference, &a.derived).unwrap();
+            for (i, n) in inputs.iter().enumerate() {
+                let (v, rate) = (u[2 * i], u[2 * i + 1]);
+                motion = motion.with(
+                    n.to_string(),
+                    Profile::Ramp {
+                        rate,
+                        initial: v - rate * t,
+                    },
+                );
+            }
+            let all = reference.constants();
+            let params = Parameters {
+                constants: a
+                    .derived
+                    .constants
+                    .iter()
+                    .map(|n| (n.clone(), all.iter().rev().find(|(m, _)| m == n).unwrap().1))
+                    .collect(),
+                mode_counts: a.modes.iter().cloned().collect(),
+                ..Parameters::default()
+            };
+            held = GenericSystem::with_motion(&a.derived, &params, &motion).unwrap();
+            &held
+        };
         let y = DVector::from_column_slice(x);
         let mut dy = DVector::zeros(ns);
         sys.rhs_inplace(*t, &y, &mut dy);
@@ -323,6 +371,26 @@ outputs = ["tip_u2"]
     let s = Scene::parse(text, "table.toml", &dir).expect("scene");
     // Times past the table's end too (held value, zero rate).
     compare(&s, &s, None, "table", 9.0);
+}
+
+#[test]
+fn input_signal_is_read_from_u() {
+    // w3 from outside (value and rate in u), on the spin-up scene.
+    let mut s = load("examples/scenes/spin-up-ts15.toml");
+    s.motion.retain(|(n, _)| n != "w3");
+    s.motion.push(("w3".into(), kanegen_engine::Signal::Input));
+    let files = c_files(&s, "kg").unwrap();
+    assert!(
+        files.header.contains("#define KG_N_INPUTS 2"),
+        "{}",
+        files.header
+    );
+    assert!(
+        files.source.contains("\"w3\",\n    \"dw3\""),
+        "{}",
+        files.source
+    );
+    compare_with_inputs(&s, &s, None, "input", 30.0, &["w3"]);
 }
 
 #[test]

@@ -124,7 +124,13 @@ pub fn c_files(scene: &Scene, prefix: &str) -> Result<CFiles, Error> {
         .signals
         .iter()
         .enumerate()
-        .map(|(k, _)| CSignal::Profile(profiles.get(k).cloned().unwrap_or(Profile::Zero)))
+        .map(|(k, name)| {
+            if scene.signal(name) == crate::Signal::Input {
+                CSignal::Input
+            } else {
+                CSignal::Profile(profiles.get(k).cloned().unwrap_or(Profile::Zero))
+            }
+        })
         .collect();
     let mut buf = vec![0.0; a.system.output_names().len()];
     let x0 = initial_state(scene, &a, &mut buf)?;
