@@ -414,6 +414,44 @@ fn signal_body(
     }
 }
 
+/// The names of the state `x = [q; qdot]` for fields with these mode
+/// counts, in order: `u2[0]`, `u2[1]`, ..., then `der(u2[0])`, ... (mode
+/// indices from zero, FMI's `der(...)` for the rates). Every exporter (the
+/// C, the FMU built from it, the state-space JSON) names the state with this
+/// one function, so that they agree.
+#[must_use]
+pub fn state_names<'a>(fields: impl IntoIterator<Item = (&'a str, usize)>) -> Vec<String> {
+    let q: Vec<String> = fields
+        .into_iter()
+        .flat_map(|(f, count)| (0..count).map(move |k| format!("{f}[{k}]")))
+        .collect();
+    let rates: Vec<String> = q.iter().map(|name| format!("der({name})")).collect();
+    q.into_iter().chain(rates).collect()
+}
+
+/// The names of the input vector `u` for the model's signals at positions
+/// `inputs` (of `signals`, the order of `DerivedSystem::signals`): for each,
+/// its value, then its rate (`w3`, `dw3`, ...), as every exporter orders
+/// them.
+#[must_use]
+pub fn input_names(signals: &[String], inputs: &[usize]) -> Vec<String> {
+    inputs
+        .iter()
+        .flat_map(|&k| {
+            let k = u8::try_from(k).unwrap_or(u8::MAX);
+            [0, 1].map(|derivative| {
+                crate::specialize::signal_name(
+                    signals,
+                    &SignalRef {
+                        signal: k,
+                        derivative,
+                    },
+                )
+            })
+        })
+        .collect()
+}
+
 /// Emit the header and source of a specialized system.
 ///
 /// # Errors
@@ -454,24 +492,21 @@ pub fn emit_c(x: &CExport<'_>) -> Result<CSource, EmitError> {
     }
 
     // ---- names ---------------------------------------------------------------
-    let mut state_names = Vec::new();
-    for order in 0..2 {
-        for (f, c) in sys.fields.iter().zip(&plan.counts) {
-            for k in 0..*c {
-                let s = format!("{}[{k}]", f.name);
-                state_names.push(if order == 0 { s } else { format!("der({s})") });
-            }
-        }
-    }
+    let state_names = state_names(
+        sys.fields
+            .iter()
+            .map(|f| f.name.as_str())
+            .zip(plan.counts.iter().copied()),
+    );
     let mut input_index = vec![None; sys.signals.len()];
-    let mut input_names = Vec::new();
+    let mut inputs = Vec::new();
     for (k, s) in x.signals.iter().enumerate() {
         if *s == CSignal::Input {
-            input_index[k] = Some(input_names.len() / 2);
-            input_names.push(vars[k][0].clone());
-            input_names.push(vars[k][1].clone());
+            input_index[k] = Some(inputs.len());
+            inputs.push(k);
         }
     }
+    let input_names = input_names(&sys.signals, &inputs);
     let output_names: Vec<String> = sys.outputs.iter().map(|o| o.name.clone()).collect();
     let no = output_names.len();
     let nu = input_names.len();

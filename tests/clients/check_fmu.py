@@ -2,7 +2,8 @@
 
 Usage: PYTHON tests/clients/check_fmu.py KANEGEN_BINARY WORKDIR
 
-For each scene below: export the FMU, validate it with
+For each case of `scenes` below (the seed's lateral translation, a stiff
+spin-up, constants tuned in the FMU, a motion signal as an input): export the FMU, validate it with
 `fmpy.validation.validate_fmu` (no problem allowed), simulate it with FMPy as
 co-simulation (the FMU's own Radau IIA integrator, relative tolerance 1e-10)
 and as model exchange (FMPy's CVode, relative tolerance 1e-10), run
@@ -28,18 +29,63 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 SCENES = os.path.join(ROOT, "examples", "scenes")
 
 
-def scenes():
-    """(label, scene path): the lateral-translation seed scene as it is, and
-    the Ts = 15 s spin-up with its axial mode (eigenvalues near 7,000 rad/s
-    next to bending modes near 1 rad/s: stiff), as it is too (30 s)."""
-    out = [("lateral-translation", os.path.join(SCENES, "lateral-translation.toml"))]
+def scenes(workdir):
+    """The cases: (label, scene to export, scene for `kanegen simulate`,
+    FMU parameter start values, input function, interfaces).
+
+    - the lateral-translation seed scene as it is;
+    - the Ts = 15 s spin-up with its axial mode (eigenvalues near 7,000 rad/s
+      next to bending modes near 1 rad/s: stiff), as it is too (30 s);
+    - tuned constants: the lateral FMU with `EIzz` set to 2e4 through FMPy's
+      start values (a parameter, before initialization), against `kanegen
+      simulate` of the scene with `ei_zz = 2e4`;
+    - an input: the lateral scene with `v2 = { kind = "input" }`, 5 s, driven
+      by FMPy in co-simulation with communication steps h = 1e-3 s, against
+      the scene as it is (`v2 = 10 (1 - cos t)`). A co-simulation master holds
+      an input over each step; FMPy applies the sample at the step's start,
+      so the samples are taken at the step's midpoint, `dv2(t_k + h/2)`: the
+      midpoint rule, whose error is about h^2/24 of the forcing's curvature,
+      4e-8 of its amplitude, well below the 1e-6 criterion. Not as model
+      exchange: FMPy's CVode loop (0.3.32) changes continuous inputs only
+      between output points, after CVode has stepped past them, which its
+      error test cannot pass for a smooth input (it works for a constant
+      one); that is FMPy's limitation, not the FMU's.
+    """
+    lateral = os.path.join(SCENES, "lateral-translation.toml")
     spin = os.path.join(SCENES, "spin-up-ts15.toml")
     with open(spin, encoding="utf-8") as f:
+        if not re.search(r"^axial\s*=\s*[1-9]", f.read(), re.M):
+            raise SystemExit(f"check_fmu: {spin} has no axial mode; the stiff case needs one")
+    with open(lateral, encoding="utf-8") as f:
         text = f.read()
-    if not re.search(r"^axial\s*=\s*[1-9]", text, re.M):
-        raise SystemExit(f"check_fmu: {spin} has no axial mode; the stiff case needs one")
-    out.append(("spin-up-ts15 (axial mode)", spin))
-    return out
+    stiffer = os.path.join(workdir, "lateral-eizz-2e4.toml")
+    with open(stiffer, "w", encoding="utf-8") as f:
+        f.write(re.sub(r"^ei_zz = .*$", "ei_zz = 2.0e4", text, count=1, flags=re.M))
+    short = re.sub(r"^t_end = .*$", "t_end = 5.0", text, count=1, flags=re.M)
+    short = re.sub(r"^output_every = .*$", "output_every = 0.001", short, count=1, flags=re.M)
+    lateral_short = os.path.join(workdir, "lateral-5s.toml")
+    with open(lateral_short, "w", encoding="utf-8") as f:
+        f.write(short)
+    driven = os.path.join(workdir, "lateral-v2-input.toml")
+    with open(driven, "w", encoding="utf-8") as f:
+        f.write(re.sub(r"^v2 = .*$", 'v2 = { kind = "input" }', short, count=1, flags=re.M))
+
+    def v2_samples(t_end, h=1e-3):
+        import numpy as np
+
+        t = np.arange(0.0, t_end + h + 1e-12, h)
+        mid = t + h / 2  # held over [t, t + h]: the midpoint rule
+        u = np.zeros(len(t), dtype=[("time", float), ("v2", float), ("dv2", float)])
+        u["time"], u["v2"], u["dv2"] = t, 10.0 * (1.0 - np.cos(mid)), 10.0 * np.sin(mid)
+        return u
+
+    both = ("co-simulation", "model-exchange")
+    return [
+        ("lateral-translation", lateral, lateral, None, None, both),
+        ("spin-up-ts15 (axial mode)", spin, spin, None, None, both),
+        ("lateral, EIzz = 2e4 set in the FMU", lateral, stiffer, {"EIzz": 2.0e4}, None, both),
+        ("lateral, v2 as an input", driven, lateral_short, None, v2_samples, ("co-simulation",)),
+    ]
 
 
 def fail(msg):
@@ -109,7 +155,7 @@ def main():
         from fmpy.validation import validate_fmu
     except ImportError as e:
         fail(f"FMPy is not installed in {sys.executable}: {e}")
-    for label, scene in scenes():
+    for label, scene, reference, start_values, inputs, interfaces in scenes(workdir):
         stem = re.sub(r"[^A-Za-z0-9]+", "-", label).strip("-")
         fmu = os.path.join(workdir, f"{stem}.fmu")
         out_csv = os.path.join(workdir, f"{stem}.csv")
@@ -123,7 +169,7 @@ def main():
             fail(f"{label}: validate_fmu found problems:\n  " + "\n  ".join(problems))
         print("  validate_fmu   no problems")
         t0 = time.monotonic()
-        run([kanegen, "simulate", scene, "-o", out_csv])
+        run([kanegen, "simulate", reference, "-o", out_csv])
         print(f"  simulate       {time.monotonic() - t0:.2f} s")
         header, data = read_csv(out_csv)
         if header[0] != "t" or len(header) < 2:
@@ -138,6 +184,12 @@ def main():
             ("co-simulation", dict(fmi_type="CoSimulation")),
             ("model-exchange", dict(fmi_type="ModelExchange", solver="CVode")),
         ]:
+            if mode not in interfaces:
+                continue
+            if start_values:
+                kwargs["start_values"] = start_values
+            if inputs:
+                kwargs["input"] = inputs(t_end)
             t0 = time.monotonic()
             try:
                 result = simulate_fmu(

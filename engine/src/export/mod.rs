@@ -14,19 +14,11 @@ use kanegen::scene_file::{Scene, Signal};
 use kanegen_runtime::generic::CoordinateBlock;
 
 /// The names of the state `x = [q; qdot]` of a system with this coordinate
-/// layout: `u2[0]`, `u2[1]`, ..., then `der(u2[0])`, ... (mode indices from
-/// zero, FMI's `der(...)` for the rates). Every exporter names the state
-/// with this one function, so that the JSON, the C and the FMU agree.
+/// layout ([`kanegen::emit_c::state_names`], the one naming every exporter
+/// uses).
 #[must_use]
 pub fn state_names(layout: &[CoordinateBlock]) -> Vec<String> {
-    let q: Vec<String> = layout
-        .iter()
-        .flat_map(|b| (0..b.count).map(move |k| format!("{}[{k}]", b.field)))
-        .collect();
-    let rates = q.iter().map(|name| format!("der({name})"));
-    let mut names = q.clone();
-    names.extend(rates);
-    names
+    kanegen::emit_c::state_names(layout.iter().map(|b| (b.field.as_str(), b.count)))
 }
 
 /// The scene's inputs: its signals of kind `"input"`, as positions in the
@@ -42,14 +34,13 @@ pub fn input_signals(scene: &Scene, signals: &[String]) -> Vec<(usize, String)> 
         .collect()
 }
 
-/// The names of the input vector `u`: for each input signal its value, then
-/// its rate (`w3`, `dw3`, ...), as every exporter orders them.
+/// The names of the input vector `u` for these input signals (positions in
+/// the model's signal list `signals`, as [`input_signals`] gives them):
+/// [`kanegen::emit_c::input_names`].
 #[must_use]
-pub fn input_names(inputs: &[(usize, String)]) -> Vec<String> {
-    inputs
-        .iter()
-        .flat_map(|(_, name)| [name.clone(), format!("d{name}")])
-        .collect()
+pub fn input_names(signals: &[String], inputs: &[(usize, String)]) -> Vec<String> {
+    let positions: Vec<usize> = inputs.iter().map(|(k, _)| *k).collect();
+    kanegen::emit_c::input_names(signals, &positions)
 }
 
 #[cfg(test)]
@@ -82,7 +73,10 @@ mod tests {
             ]
         );
         assert_eq!(
-            input_names(&[(2, "w3".into())]),
+            input_names(
+                &["w1", "w2", "w3"].map(String::from),
+                &[(2, "w3".into())]
+            ),
             ["w3".to_string(), "dw3".to_string()]
         );
     }

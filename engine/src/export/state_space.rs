@@ -277,7 +277,7 @@ pub fn state_space(scene: &Scene, at: Option<f64>) -> Result<StateSpace, Error> 
         y_offset,
         x0,
         states: state_names(sys.coordinate_layout()),
-        inputs: input_names(&inputs),
+        inputs: input_names(signals, &inputs),
         outputs,
         linearized_outputs,
         model: scene.model.clone(),
