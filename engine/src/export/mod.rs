@@ -73,10 +73,7 @@ mod tests {
             ]
         );
         assert_eq!(
-            input_names(
-                &["w1", "w2", "w3"].map(String::from),
-                &[(2, "w3".into())]
-            ),
+            input_names(&["w1", "w2", "w3"].map(String::from), &[(2, "w3".into())]),
             ["w3".to_string(), "dw3".to_string()]
         );
     }
