@@ -395,6 +395,11 @@ pub struct Scene {
     /// issue's format: an optional `[constants]` table, e.g. `R = 0.5` for a
     /// hub offset), by the description's names.
     pub constants: Vec<(String, f64)>,
+    /// Modal damping ratios (an extension of the format: an
+    /// optional `[damping]` table, keyed like `[modes]`), `(key as written,
+    /// ratio)` in the model's field order; a field not listed is undamped.
+    /// See the module documentation for what a ratio means.
+    pub damping: Vec<(String, f64)>,
 }
 
 impl Scene {
@@ -533,6 +538,30 @@ impl Scene {
             .collect()
     }
 
+    /// The modal damping ratios by field name of `system` (the scene's own
+    /// model, or another with the same `[modes]` keys), in field order;
+    /// fields without a ratio are left out, as are ratios of 0.
+    ///
+    /// # Errors
+    /// A `[damping]` key that names no field of `system`.
+    pub fn field_damping(&self, system: &DerivedSystem) -> Result<Vec<(String, f64)>, String> {
+        let mut out = Vec::new();
+        for (key, ratio) in &self.damping {
+            let Some(field) = field_for_key(system, key) else {
+                return Err(format!(
+                    "`damping.{key}`: model `{}` has no field `{key}` (its [damping] keys: {})",
+                    system.model,
+                    mode_keys(system).join(", ")
+                ));
+            };
+            if *ratio != 0.0 {
+                out.push((field.name.clone(), *ratio));
+            }
+        }
+        out.sort_by_key(|(f, _)| system.fields.iter().position(|g| &g.name == f));
+        Ok(out)
+    }
+
     /// What the generator's specialization needs to know about the scene:
     /// the class of each signal (zero, constant, constant rate,
     /// time-varying), the wanted outputs and the fields that start nonzero.
@@ -578,6 +607,8 @@ struct RawScene {
     solve: Spanned<RawSolve>,
     #[serde(default)]
     constants: Option<std::collections::BTreeMap<String, Spanned<f64>>>,
+    #[serde(default)]
+    damping: Option<Spanned<BTreeMap<String, Spanned<f64>>>>,
 }
 
 #[derive(Deserialize)]
@@ -626,7 +657,7 @@ struct RawSolve {
 }
 
 /// The keys of the top level of a scene.
-const ROOT_KEYS: [&str; 7] = [
+const ROOT_KEYS: [&str; 8] = [
     "model",
     "beam",
     "modes",
@@ -634,6 +665,7 @@ const ROOT_KEYS: [&str; 7] = [
     "initial",
     "solve",
     "constants",
+    "damping",
 ];
 
 /// The integrator names a scene may give.
@@ -1050,7 +1082,60 @@ impl Ctx<'_> {
             constants.push((name.clone(), self.finite(&format!("constants.{name}"), v)?));
         }
 
+        // damping: one modal damping ratio per field, keyed like [modes]
+        let mut damping: Vec<(String, f64)> = Vec::new();
+        if let Some(table) = &raw.damping {
+            for (key, v) in table.get_ref() {
+                let k = format!("damping.{key}");
+                let Some(field) = field_for_key(&system, key) else {
+                    return Err(self.unknown_key(
+                        "damping",
+                        key,
+                        v.span(),
+                        &mode_keys(&system),
+                        "",
+                    ));
+                };
+                if let Some((other, _)) = damping
+                    .iter()
+                    .find(|(d, _)| field_for_key(&system, d).is_some_and(|f| f.name == field.name))
+                {
+                    return Err(self.err(
+                        &k,
+                        v.span(),
+                        format!("damps the field `{}` again (`damping.{other}`)", field.name),
+                    ));
+                }
+                let ratio = self.finite(&k, v)?;
+                if !(0.0..1.0).contains(&ratio) {
+                    return Err(self.err(
+                        &k,
+                        v.span(),
+                        format!(
+                            "expected a damping ratio (a fraction of critical damping) >= 0 and < 1, got {ratio}; 0.02 is 2 %, and overdamped ratios (>= 1) are not accepted"
+                        ),
+                    ));
+                }
+                if count_of(&field.name) == 0 {
+                    let (mkey, line) = count_line(&field.name);
+                    return Err(self.err(
+                        &k,
+                        v.span(),
+                        format!(
+                            "damps the field `{}`, but modes.{mkey} = 0 (line {line}): give it modes or remove the ratio",
+                            field.name
+                        ),
+                    ));
+                }
+                damping.push((key.clone(), ratio));
+            }
+        }
+        damping.sort_by_key(|(k, _)| {
+            field_for_key(&system, k).and_then(|f| system.fields.iter().position(|g| g.name == f.name))
+        });
+
         Ok(Scene {
+            damping,
             constants,
             file: self.file.to_string(),
             model,

@@ -491,6 +491,7 @@ pub fn assemble_with(scene: &Scene, how: Specialize) -> Result<Assembled, Error>
         ))));
     }
     let modes = scene.field_modes(&system).map_err(|e| Error::new(at(&e)))?;
+    let damping = scene.field_damping(&system).map_err(|e| Error::new(at(&e)))?;
     let motion = motion(scene, &system)?;
     let mut time_invariant = motion.is_time_invariant();
     let (system, modes, dropped) = match how {
@@ -513,10 +514,16 @@ pub fn assemble_with(scene: &Scene, how: Specialize) -> Result<Assembled, Error>
             (Arc::new(sp.system), kept, sp.dropped)
         }
     };
+    // A damped field that specialization left out has nothing to damp.
+    let damping_ratios = damping
+        .into_iter()
+        .filter(|(f, _)| system.fields.iter().any(|g| &g.name == f))
+        .collect();
     let params = Parameters {
         constants,
         mode_counts: modes.iter().cloned().collect(),
         time_invariant,
+        damping_ratios,
         ..Parameters::default()
     };
     let sys = GenericSystem::with_motion(&system, &params, &motion)

@@ -26,6 +26,7 @@ use nalgebra::{Cholesky, DMatrix, DVector, Dyn, LU};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex, OnceLock};
 
+pub mod damping;
 pub mod separate;
 mod structured;
 use structured::{Builder, Slot, Structured};
@@ -106,6 +107,15 @@ pub enum GenericError {
     /// A motion names a signal the system does not have.
     #[error(transparent)]
     UnknownSignal(#[from] UnknownSignal),
+    /// A modal damping ratio names no field, or its field's blocks have no
+    /// modes to damp.
+    #[error("damping of field `{field}`: {message}")]
+    Damping {
+        /// The field.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
     /// The mass matrix is singular or numerically so.
     #[error("the mass matrix is singular or ill-conditioned (pivot ratio {ratio:e})")]
     SingularMass {
@@ -130,6 +140,12 @@ pub struct Parameters {
     pub time_invariant: bool,
     /// Quadrature settings for the kernels.
     pub quadrature: QuadratureOptions,
+    /// Modal damping ratio per field (by field name; a scene's `[damping]`
+    /// table): each adds `C_ff = M_ff Phi diag(2 zeta omega_k) Phi^T M_ff`
+    /// to the constant velocity matrix, in the field's own elastic modes
+    /// (see [`damping`]). Fields not named, and fields with no modes, are
+    /// undamped.
+    pub damping_ratios: BTreeMap<String, f64>,
 }
 
 /// Where one field's coordinates sit in `q`.
@@ -403,6 +419,7 @@ pub struct GenericSystem<M: MotionSource> {
     n: usize,
     mass: DMatrix<f64>,
     elastic: DMatrix<f64>,
+    damping: DMatrix<f64>,
     k0: DMatrix<f64>,
     g0: DMatrix<f64>,
     f0: DVector<f64>,
@@ -578,6 +595,31 @@ impl<M: MotionSource> GenericSystem<M> {
                 }
             }
         }
+        // Modal damping: constant, on the field's diagonal block, in the
+        // constant velocity operator (so the structured right-hand side, the
+        // Jacobian and the spectral bound see it) and in `G`.
+        if let Some(field) = params
+            .damping_ratios
+            .keys()
+            .find(|f| !system.fields.iter().any(|g| &g.name == *f))
+        {
+            return Err(GenericError::Damping {
+                field: field.clone(),
+                message: format!("model `{}` has no such field", system.model),
+            });
+        }
+        let damping = damping_matrix(&layout, &mass, &elastic, &params.damping_ratios)?;
+        if damping.iter().any(|x| *x != 0.0) {
+            g0 += &damping;
+            for blk in &layout {
+                let c = damping
+                    .view((blk.offset, blk.offset), (blk.count, blk.count))
+                    .into_owned();
+                if c.iter().any(|x| *x != 0.0) {
+                    builder.add(&[], 1.0, Slot::Qd, blk.offset, blk.offset, &c);
+                }
+            }
+        }
         let solver = factorize(&mass)?;
         let structured = builder.finish(&layout, |b| solver.solve_mut(b));
 
@@ -622,6 +664,7 @@ impl<M: MotionSource> GenericSystem<M> {
             n,
             mass,
             elastic,
+            damping,
             k0,
             g0,
             f0,
@@ -693,6 +736,13 @@ impl<M: MotionSource> GenericSystem<M> {
     #[must_use]
     pub fn elastic_stiffness(&self) -> &DMatrix<f64> {
         &self.elastic
+    }
+
+    /// The modal damping matrix `C` of [`Parameters::damping_ratios`] (zero
+    /// without them); [`GenericSystem::gyroscopic_at`] includes it.
+    #[must_use]
+    pub fn damping_matrix(&self) -> &DMatrix<f64> {
+        &self.damping
     }
 
     /// Every kept term's numeric matrix (see [`term_matrices`]).
@@ -835,6 +885,40 @@ impl<M: MotionSource> GenericSystem<M> {
         let bound = 0.5 * (b + (b * b + 4.0 * a).sqrt());
         bound.is_finite().then_some(bound.max(1.0))
     }
+}
+
+/// The modal damping matrix of `ratios` (by field name) over `layout`: each
+/// field's block from its diagonal blocks of `mass` and `elastic`
+/// ([`damping::modal_damping`]); off-diagonal blocks stay zero.
+///
+/// # Errors
+/// [`GenericError::Damping`]: blocks with no modes to damp. A ratio of a
+/// field the layout lacks (zero modes, or left out by specialization) is
+/// skipped: there is nothing to damp.
+pub fn damping_matrix(
+    layout: &[CoordinateBlock],
+    mass: &DMatrix<f64>,
+    elastic: &DMatrix<f64>,
+    ratios: &BTreeMap<String, f64>,
+) -> Result<DMatrix<f64>, GenericError> {
+    let n = mass.nrows();
+    let mut c = DMatrix::zeros(n, n);
+    for (field, zeta) in ratios {
+        let Some(blk) = layout.iter().find(|b| &b.field == field) else {
+            continue;
+        };
+        let (o, k) = (blk.offset, blk.count);
+        let m_ff = mass.view((o, o), (k, k)).into_owned();
+        let k_ff = elastic.view((o, o), (k, k)).into_owned();
+        let c_ff = damping::modal_damping(&m_ff, &k_ff, *zeta).map_err(|message| {
+            GenericError::Damping {
+                field: field.clone(),
+                message,
+            }
+        })?;
+        c.view_mut((o, o), (k, k)).copy_from(&c_ff);
+    }
+    Ok(c)
 }
 
 /// Cholesky when `M` is symmetric (to quadrature accuracy) and positive

@@ -364,6 +364,9 @@ pub fn separate(
         families: params.families.clone(),
         time_invariant: params.time_invariant,
         quadrature: params.quadrature,
+        // Damping is no term of the description: the exporter separates it
+        // on its own (from the unit-body mass and stiffness).
+        damping_ratios: BTreeMap::new(),
     };
     let reference = term_matrices(system, params)?;
     let reference_out = output_matrices(system, params)?;
