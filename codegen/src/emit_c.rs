@@ -39,6 +39,27 @@ pub enum CSignal {
     Input,
 }
 
+/// The modal damping of one field (a scene's `[damping]` ratio, see
+/// [`crate::scene_file`]): `C_ff = coeff * sqrt(prod c^p) * matrix`, added
+/// to the velocity matrix of the constant motion group at the field's
+/// diagonal block. With tunable constants `matrix` is the damping on the
+/// unit body and `under_sqrt` the product of the field's mass and stiffness
+/// monomials (`C = 2 zeta sqrt(c_K c_M) N_C` when `M_ff = c_M N_M` and
+/// `K_ff = c_K N_K`); baked, `under_sqrt` is empty and `matrix` is the
+/// scene's `C_ff`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CDamping {
+    /// The damped field (a kept field of the specialized system).
+    pub field: String,
+    /// The numeric coefficient.
+    pub coeff: f64,
+    /// Constants with their powers whose product's square root scales
+    /// `matrix`.
+    pub under_sqrt: Vec<(String, i32)>,
+    /// `count x count`.
+    pub matrix: kanegen_runtime::nalgebra::DMatrix<f64>,
+}
+
 /// Everything [`emit_c`] needs besides the specialized system.
 #[derive(Clone, Debug)]
 pub struct CExport<'a> {
@@ -56,6 +77,8 @@ pub struct CExport<'a> {
     pub separated: &'a Separated,
     /// `Some(why)`: the matrices are the scene's, the constants not tunable.
     pub not_tunable: Option<String>,
+    /// The modal damping of the damped fields (none: undamped).
+    pub damping: &'a [CDamping],
     /// Each of the model's signals, in the order of `spec.system.signals`.
     pub signals: &'a [CSignal],
     /// The scene's initial state (`2 n` values).
@@ -200,11 +223,67 @@ impl Init<'_> {
         Ok(out)
     }
 
+    /// Statements adding a field's modal damping into `dst` at `(r0, c0)`:
+    /// `coeff * sqrt(prod c^p) * matrix` (one part, its scale a root).
+    fn damping(
+        &mut self,
+        d: &CDamping,
+        dst: &str,
+        ld: usize,
+        r0: usize,
+        c0: usize,
+    ) -> Result<String, EmitError> {
+        let what = format!("modal damping of `{}`", d.field);
+        let under = Part {
+            coeff: 1.0,
+            constants: d.under_sqrt.clone(),
+            matrix: d.matrix.clone(),
+        };
+        let scale = if d.under_sqrt.is_empty() {
+            lit(d.coeff)
+        } else {
+            let root = scale_expr(1.0, &under, self.names).map_err(|message| {
+                EmitError::KernelValue {
+                    model: self.model.clone(),
+                    what: what.clone(),
+                    message,
+                }
+            })?;
+            format!("{} * sqrt({root})", lit(d.coeff))
+        };
+        let code = self.part_scaled(&under, &scale, &what, dst, ld, r0, c0)?;
+        Ok(format!("    /* {} */\n{code}", comment(&what)))
+    }
+
+    /// [`Init::part_scaled`] with the part's own scale times `coeff`.
     #[allow(clippy::too_many_arguments)]
     fn part(
         &mut self,
         p: &Part,
         coeff: f64,
+        what: &str,
+        dst: &str,
+        ld: usize,
+        r0: usize,
+        c0: usize,
+    ) -> Result<String, EmitError> {
+        let scale = scale_expr(coeff * p.coeff, p, self.names).map_err(|message| {
+            EmitError::KernelValue {
+                model: self.model.clone(),
+                what: what.into(),
+                message,
+            }
+        })?;
+        self.part_scaled(p, &scale, what, dst, ld, r0, c0)
+    }
+
+    /// The statement adding `scale * p.matrix` (the C expression `scale`)
+    /// into `dst`, the matrix stored once as data.
+    #[allow(clippy::too_many_arguments)]
+    fn part_scaled(
+        &mut self,
+        p: &Part,
+        scale: &str,
         what: &str,
         dst: &str,
         ld: usize,
@@ -240,13 +319,6 @@ impl Init<'_> {
             self.seen.insert(key, name.clone());
             name
         };
-        let scale = scale_expr(coeff * p.coeff, p, self.names).map_err(|message| {
-            EmitError::KernelValue {
-                model: self.model.clone(),
-                what: what.into(),
-                message,
-            }
-        })?;
         Ok(format!(
             "    {}_add({dst}, {ld}, {r0}, {c0}, {rows}, {cols}, {scale}, {name});\n",
             self.prefix
@@ -516,9 +588,11 @@ pub fn emit_c(x: &CExport<'_>) -> Result<CSource, EmitError> {
     let mut groups = Vec::new();
     let (mut na, mut nb) = (0, 0);
     for g in &plan.groups {
+        let constant_group = g.poly.len() == 1 && g.poly[0].0.is_empty();
         let (hk, hg, hf) = (
             MotionPlan::has(g, Slot::K),
-            MotionPlan::has(g, Slot::G),
+            // The modal damping joins the constant group's velocity matrix.
+            MotionPlan::has(g, Slot::G) || (constant_group && !x.damping.is_empty()),
             MotionPlan::has(g, Slot::F),
         );
         if !(hk || hg || hf) {
@@ -549,6 +623,17 @@ pub fn emit_c(x: &CExport<'_>) -> Result<CSource, EmitError> {
             b,
             cols,
             label,
+        });
+    }
+    if !x.damping.is_empty()
+        && !groups
+            .iter()
+            .any(|g| g.a.is_some() && g.group.poly.len() == 1 && g.group.poly[0].0.is_empty())
+    {
+        return Err(EmitError::KernelValue {
+            model,
+            what: "the modal damping".into(),
+            message: "the system has no constant motion group to carry it".into(),
         });
     }
     let time_invariant = groups
@@ -595,6 +680,19 @@ pub fn emit_c(x: &CExport<'_>) -> Result<CSource, EmitError> {
                         off + c.col.map_or(0, |k| plan.offsets[k]),
                     );
                     group_code.push_str(&init.term(c, "work", ns, r0, c0)?);
+                }
+            }
+            if g.group.poly.len() == 1 && g.group.poly[0].0.is_empty() {
+                for d in x.damping {
+                    let Some(f) = sys.fields.iter().position(|f| f.name == d.field) else {
+                        return Err(EmitError::KernelValue {
+                            model,
+                            what: format!("the modal damping of `{}`", d.field),
+                            message: "the field is not kept".into(),
+                        });
+                    };
+                    let r0 = plan.offsets[f];
+                    group_code.push_str(&init.damping(d, "work", ns, r0, n + r0)?);
                 }
             }
             let _ = writeln!(

@@ -481,3 +481,39 @@ fn unwritable_dir_is_an_error_and_leaves_nothing() {
     let listing: Vec<_> = std::fs::read_dir(&base).unwrap().collect();
     assert_eq!(listing.len(), 1, "left behind: {listing:?}");
 }
+
+/// Modal damping (`[damping]`) reaches the C: at the scene's constants and,
+/// tunable, at other beam properties given to `kg_init` (the damping
+/// matrix follows `2 zeta sqrt(c_K c_M) N_C`; the reference is the Rust
+/// system assembled at those properties, damping computed there from its
+/// own `M_ff` and `K_ff`). Same tolerance as the other comparisons.
+#[test]
+fn modal_damping_matches_rust_and_follows_the_constants() {
+    let text = HDV_SPIN.replace(
+        "[solve]",
+        "[damping]\naxial = 0.01\nu2 = 0.02\nu3 = 0.05\n[solve]",
+    );
+    let s = parse(&text, "hdv-damped.toml");
+    let files = c_files(&s, "kg").unwrap();
+    assert!(files.tunable, "{}", files.header);
+    assert!(files.source.contains("modal damping of `u2`"), "{}", files.source);
+    assert!(files.source.contains("sqrt("), "{}", files.source);
+    compare(&s, &s, None, "hdv_damped", 1.0);
+
+    let mut other = s.clone();
+    other.beam.length = 7.5;
+    other.beam.mass_per_length = 3.1;
+    other.beam.ea = 4.0e7;
+    other.beam.ei_zz = 9.0e3;
+    other.beam.ei_yy = 2.0e4;
+    let a = assemble_with(&other, Specialize::Scene).unwrap();
+    assert!(a.system.damping_matrix().amax() > 0.0);
+    let all = other.constants();
+    let values: Vec<f64> = a
+        .derived
+        .constants
+        .iter()
+        .map(|n| all.iter().rev().find(|(m, _)| m == n).unwrap().1)
+        .collect();
+    compare(&s, &other, Some(&values), "hdv_damped_tuned", 1.0);
+}

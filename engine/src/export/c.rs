@@ -14,9 +14,15 @@
 use std::io::Write as _;
 use std::path::Path;
 
-use kanegen::emit_c::{CExport, CSignal, check_prefix, emit_c};
+use kanegen::emit_c::{CDamping, CExport, CSignal, check_prefix, emit_c};
 use kanegen_runtime::generic::separate::{Separated, separate};
-use kanegen_runtime::generic::{Parameters, output_matrices, term_matrices};
+use kanegen_runtime::generic::damping::modal_damping;
+use kanegen_runtime::generic::separate::Part;
+use kanegen_runtime::generic::{GenericSystem, Parameters, output_matrices, term_matrices};
+use kanegen_runtime::ir::{DerivedSystem, TermKind};
+use kanegen_runtime::profile::BoundMotion;
+use nalgebra::DMatrix;
+use std::collections::BTreeMap;
 use kanegen_runtime::profile::Profile;
 use kanegen_runtime::system::Outputs as _;
 
@@ -101,7 +107,7 @@ pub fn c_files(scene: &Scene, prefix: &str) -> Result<CFiles, Error> {
     };
     let model_err =
         |e: &dyn std::fmt::Display| Error::new(at(&format!("model `{}`: {e}", scene.model)));
-    let (separated, not_tunable) =
+    let (separated, mut not_tunable) =
         match separate(&spec.system, &params, SEPARATION_TOLERANCE).map_err(|e| model_err(&e))? {
             Ok(s) => (s, None),
             Err(why) => {
@@ -118,6 +124,47 @@ pub fn c_files(scene: &Scene, prefix: &str) -> Result<CFiles, Error> {
                 )
             }
         };
+    // By the model's fields; a field specialization left out has nothing
+    // to damp.
+    let ratios: BTreeMap<String, f64> = scene
+        .field_damping(&system)
+        .map_err(|e| Error::new(at(&e)))?
+        .into_iter()
+        .filter(|(f, _)| spec.system.fields.iter().any(|g| &g.name == f))
+        .collect();
+    let (damping, damping_why) = c_damping(
+        &spec.system,
+        &a.system,
+        &params.constants,
+        &ratios,
+        &separated,
+        not_tunable.is_none(),
+    )
+    .map_err(|e| Error::new(at(&e)))?;
+    if not_tunable.is_none()
+        && let Some(why) = damping_why
+    {
+        // Everything else separated, the damping does not: bake it all
+        // (the matrices are then the scene's, consistently).
+        not_tunable = Some(why);
+    }
+    let (separated, damping) = if not_tunable.is_some() && damping.iter().any(|d| !d.under_sqrt.is_empty()) {
+        let terms = term_matrices(&spec.system, &params).map_err(|e| model_err(&e))?;
+        let outputs = output_matrices(&spec.system, &params).map_err(|e| model_err(&e))?;
+        let baked = c_damping(
+            &spec.system,
+            &a.system,
+            &params.constants,
+            &ratios,
+            &separated,
+            false,
+        )
+            .map_err(|e| Error::new(at(&e)))?
+            .0;
+        (Separated::baked(&terms, &outputs), baked)
+    } else {
+        (separated, damping)
+    };
     let profiles = a.system.motion().profiles();
     let signals: Vec<CSignal> = spec
         .system
@@ -142,6 +189,7 @@ pub fn c_files(scene: &Scene, prefix: &str) -> Result<CFiles, Error> {
         constant_values: &constant_values,
         separated: &separated,
         not_tunable: not_tunable.clone(),
+        damping: &damping,
         signals: &signals,
         x0: &x0,
     })
@@ -153,6 +201,141 @@ pub fn c_files(scene: &Scene, prefix: &str) -> Result<CFiles, Error> {
         source: out.source,
         tunable: not_tunable.is_none(),
     })
+}
+
+/// How closely the separated modal damping must reproduce the assembled one
+/// at the scene's constants (largest difference over the largest entry): a
+/// Cholesky and a symmetric eigen-decomposition of a small well-conditioned
+/// block on top of [`SEPARATION_TOLERANCE`].
+pub const DAMPING_TOLERANCE: f64 = 1e-10;
+
+/// The modal damping of each damped field of `system` (the specialized
+/// system, assembled as `assembled` with the scene's damping ratios).
+///
+/// `tunable`: separate it in the constants. That needs the field's mass
+/// block `M_ff` and elastic stiffness block `K_ff` each to be one monomial
+/// in the constants times a unit-body matrix (`rho L` and `EIzz / L^3` in
+/// the shipped models): then `C_ff = sqrt(c_K c_M) N_C`, `N_C` the modal
+/// damping of the unit-body blocks (see [`modal_damping`]: `C` scales as
+/// `M sqrt(M^-1 K)`). Otherwise, or when not `tunable`, the scene's `C_ff`
+/// is baked, and the second value says why it could not be separated.
+///
+/// # Errors
+/// A separated damping that does not reproduce the assembled one (an
+/// internal error).
+fn c_damping(
+    system: &DerivedSystem,
+    assembled: &GenericSystem<BoundMotion>,
+    constants: &BTreeMap<String, f64>,
+    ratios: &BTreeMap<String, f64>,
+    separated: &Separated,
+    tunable: bool,
+) -> Result<(Vec<CDamping>, Option<String>), String> {
+    let c = assembled.damping_matrix();
+    let mut out = Vec::new();
+    let mut why = None;
+    let no_motion = vec![[0.0; 2]; system.signals.len()];
+    for blk in assembled.coordinate_layout() {
+        let (o, k) = (blk.offset, blk.count);
+        let c_ff = c.view((o, o), (k, k)).into_owned();
+        if c_ff.iter().all(|x| *x == 0.0) {
+            continue;
+        }
+        let field = blk.field.clone();
+        let baked = CDamping {
+            field: field.clone(),
+            coeff: 1.0,
+            under_sqrt: Vec::new(),
+            matrix: c_ff.clone(),
+        };
+        if !tunable {
+            out.push(baked);
+            continue;
+        }
+        // The field's own blocks, each as `monomial * unit-body matrix`.
+        let mut mass: Vec<Part> = Vec::new();
+        let mut stiffness: Vec<Part> = Vec::new();
+        for st in &separated.terms {
+            let eq = &system.equations[st.equation];
+            let term = &eq.terms[st.term];
+            let Some(coord) = &term.coordinate else {
+                continue;
+            };
+            if eq.field != field || coord.field != field || !term.motion.is_constant() {
+                continue;
+            }
+            let factor = term.motion.eval(&no_motion);
+            let dest = match coord.order {
+                2 => &mut mass,
+                0 if term.kind == TermKind::Stiffness => &mut stiffness,
+                _ => continue,
+            };
+            for p in &st.parts {
+                dest.push(Part {
+                    coeff: p.coeff * factor,
+                    constants: p.constants.clone(),
+                    matrix: p.matrix.clone(),
+                });
+            }
+        }
+        let single = |parts: &[Part], what: &str| -> Result<(Vec<(String, i32)>, DMatrix<f64>), String> {
+            let Some(first) = parts.first() else {
+                return Err(format!("the field `{field}` has no {what} terms"));
+            };
+            if parts.iter().any(|p| p.constants != first.constants) {
+                return Err(format!(
+                    "the {what} of the field `{field}` is not one monomial in the constants times a unit-body matrix"
+                ));
+            }
+            let mut m = DMatrix::zeros(k, k);
+            for p in parts {
+                m += &p.matrix * p.coeff;
+            }
+            Ok((first.constants.clone(), m))
+        };
+        let (m_pow, n_m, k_pow, n_k) = match (single(&mass, "mass"), single(&stiffness, "elastic stiffness")) {
+            (Ok((mp, nm)), Ok((kp, nk))) => (mp, nm, kp, nk),
+            (Err(e), _) | (_, Err(e)) => {
+                why.get_or_insert(format!("modal damping: {e}"));
+                out.push(baked);
+                continue;
+            }
+        };
+        let Some(zeta) = ratios.get(&field).copied() else {
+            return Err(format!(
+                "internal error: export c: the field `{field}` is damped without a ratio"
+            ));
+        };
+        let n_c = modal_damping(&n_m, &n_k, zeta).map_err(|e| format!("modal damping of `{field}`: {e}"))?;
+        let under_sqrt = merge(&m_pow, &k_pow);
+        let d = CDamping {
+            field: field.clone(),
+            coeff: 1.0,
+            under_sqrt,
+            matrix: n_c,
+        };
+        let scale = Part { coeff: 1.0, constants: d.under_sqrt.clone(), matrix: DMatrix::zeros(0, 0) }
+            .scale(constants)
+            .sqrt();
+        let err = (&d.matrix * scale - &c_ff).amax() / c_ff.amax();
+        if !(err <= DAMPING_TOLERANCE) {
+            return Err(format!(
+                "internal error: export c: the separated modal damping of `{field}` differs from the assembled one by {err:e} (relative)"
+            ));
+        }
+        out.push(d);
+    }
+    Ok((out, why))
+}
+
+/// The product of two monomials (powers added, zero powers dropped, sorted
+/// by name as [`Part::constants`] is).
+fn merge(a: &[(String, i32)], b: &[(String, i32)]) -> Vec<(String, i32)> {
+    let mut m: BTreeMap<String, i32> = BTreeMap::new();
+    for (c, p) in a.iter().chain(b) {
+        *m.entry(c.clone()).or_default() += p;
+    }
+    m.into_iter().filter(|(_, p)| *p != 0).collect()
 }
 
 /// Write the files into `dir` (created if missing). Both are written to
