@@ -297,3 +297,52 @@ fn constant_forcing_is_carried_in_f() {
     let (without, _) = relative_output_error(&ss, &run, &homogeneous);
     assert!(without > 1e-6, "{without:e}");
 }
+
+/// Modal damping reaches `A`: a beam at rest with one bending mode and
+/// `[damping] u2 = zeta` has the poles `-zeta omega +- i omega sqrt(1 -
+/// zeta^2)` with `omega = 3.516015 sqrt(EI / (rho L^4))` (the clamped-free
+/// beam's first frequency, Blevins table 8-1; HDV's bending family is its
+/// eigenfunctions), at the scene's and at other beam properties (the
+/// damping follows them). Tolerance 1e-6 relative (the 7 digits of the
+/// tabulated `(beta L)^2`).
+#[test]
+fn modal_damping_gives_the_damped_poles() {
+    let zeta: f64 = 0.03;
+    for (length, rho, ei) in [(10.0f64, 1.2f64, 1.4e4f64), (6.0, 2.5, 3.0e4)] {
+        let text = format!(
+            "model = \"hdv\"
+[beam]
+length = {length}
+mass_per_length = {rho}
+ea = 2.8e7
+ei_zz = {ei}
+ei_yy = {ei}
+[modes]
+axial = 0
+u2 = 1
+u3 = 0
+[initial]
+tip_u2 = 0.01
+[damping]
+u2 = {zeta}
+[solve]
+t_end = 1.0
+output_every = 0.1
+"
+        );
+        let ss = state_space(&parse(&text), None).unwrap();
+        assert_eq!(ss.a.shape(), (2, 2));
+        let omega = 3.516_015 * (ei / (rho * length.powi(4))).sqrt();
+        let poles = ss.a.complex_eigenvalues();
+        for p in poles.iter() {
+            let (re, im) = (p.re, p.im.abs());
+            assert!(
+                (re + zeta * omega).abs() < 1e-6 * zeta * omega,
+                "L = {length}: real part {re} vs {}",
+                -zeta * omega
+            );
+            let wd = omega * (1.0 - zeta * zeta).sqrt();
+            assert!((im - wd).abs() < 1e-6 * wd, "L = {length}: {im} vs {wd}");
+        }
+    }
+}
