@@ -98,7 +98,7 @@ fn inventory() {
         ),
         (
             edit("[initial]", "[initials]"),
-            "error: bad.toml:14:2: `initials`: unknown key `initials`, expected one of `model`, `beam`, `modes`, `motion`, `initial`, `solve`, `constants`",
+            "error: bad.toml:14:2: `initials`: unknown key `initials`, expected one of `model`, `beam`, `modes`, `motion`, `initial`, `solve`, `constants`, `damping`",
         ),
         (
             edit("final = 6.0", "final = 6.0, extra = 1"),
@@ -204,6 +204,31 @@ fn inventory() {
         (
             edit("model = \"hdv\"", "model = \"nope.kane\""),
             "error: bad.toml:1:9: `model`: expected \"cl\", \"hdv\" or the path of a description file; no file nope.kane",
+        ),
+        // modal damping ratios ([damping], keyed like [modes])
+        (
+            edit("[solve]", "[damping]\nu4 = 0.01\n[solve]"),
+            "error: bad.toml:17:1: `damping.u4`: unknown key `u4`, expected one of `axial`, `u2`, `u3`",
+        ),
+        (
+            edit("[solve]", "[damping]\nu2 = -0.01\n[solve]"),
+            "error: bad.toml:17:6: `damping.u2`: expected a damping ratio (a fraction of critical damping) >= 0 and < 1, got -0.01; 0.02 is 2 %, and overdamped ratios (>= 1) are not accepted",
+        ),
+        (
+            edit("[solve]", "[damping]\nu2 = 1.5\n[solve]"),
+            "error: bad.toml:17:6: `damping.u2`: expected a damping ratio (a fraction of critical damping) >= 0 and < 1, got 1.5; 0.02 is 2 %, and overdamped ratios (>= 1) are not accepted",
+        ),
+        (
+            edit("[solve]", "[damping]\nu2 = nan\n[solve]"),
+            "error: bad.toml:17:6: `damping.u2`: expected a finite number, got NaN",
+        ),
+        (
+            edit("[solve]", "[damping]\nu3 = 0.01\n[solve]"),
+            "error: bad.toml:17:6: `damping.u3`: damps the field `u3`, but modes.u3 = 0 (line 11): give it modes or remove the ratio",
+        ),
+        (
+            edit("[solve]", "[damping]\nu2 = \"2 %\"\n[solve]"),
+            "error: bad.toml:17:6: `damping.u2`: invalid type: string \"2 %\", expected a number",
         ),
         // not TOML at all
         (

@@ -212,3 +212,36 @@ output_every = 0.1
     let want = kanegen_runtime::generic::damping::modal_damping(&m_ff, &k_ff, 0.05).unwrap();
     assert_eq!(c.view((o, o), (k, k)).into_owned(), want);
 }
+
+/// The shipped example runs and decays as its comment says: the output
+/// holds every 0.05 s, so the peaks are sampled, not exact; the envelope
+/// over the last damped period against the first is
+/// `exp(-zeta omega_1 (t_last - t_first))` to 1e-2 relative (a sampled
+/// peak, within 0.025 s of the true one, is low by at most `1 -
+/// cos(omega_d 0.025) = 4.5e-3`, in either window). The exact check is
+/// [`free_decay_of_one_mode_matches_zeta_omega`].
+#[test]
+fn the_shipped_example_decays_at_zeta_omega() {
+    let scene = Scene::load(&root().join("examples/scenes/damped-free-decay.toml")).unwrap();
+    assert_eq!(scene.damping, [("u2".to_string(), 0.02)]);
+    let h = run_with(&scene, Specialize::Scene, &|_| {}).unwrap();
+    assert!(h.stop.is_none());
+    let tip = h.column("tip_u2").unwrap();
+    let omega = 3.516_015 * (1.4e4f64 / (1.2 * 1e4)).sqrt();
+    let zeta: f64 = 0.02;
+    let period = 2.0 * std::f64::consts::PI / (omega * (1.0 - zeta * zeta).sqrt());
+    let peak = |from: f64| {
+        h.times
+            .iter()
+            .zip(&tip)
+            .filter(|(t, _)| **t >= from && **t < from + period)
+            .fold(0.0f64, |m, (_, v)| m.max(v.abs()))
+    };
+    let (t0, t1) = (0.0, 16.0 * period);
+    let measured = peak(t1) / peak(t0);
+    let want = (-zeta * omega * (t1 - t0)).exp();
+    assert!(
+        (measured - want).abs() < 1e-2 * want,
+        "envelope ratio {measured} vs {want}"
+    );
+}
