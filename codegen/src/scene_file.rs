@@ -1430,4 +1430,72 @@ output_every = 0.1
             "{e}"
         );
     }
+
+    fn with_damping(table: &str) -> Result<Scene, SceneError> {
+        let text = GOOD.replace("[solve]", &format!("[damping]\n{table}\n[solve]"));
+        Scene::parse(&text, "d.toml", Path::new("."))
+    }
+
+    #[test]
+    fn damping_is_keyed_like_modes_and_kept_in_field_order() {
+        let s = with_damping("u2 = 0.01\naxial = 0.005").unwrap();
+        assert_eq!(
+            s.damping,
+            [("axial".to_string(), 0.005), ("u2".to_string(), 0.01)]
+        );
+        let system = s.system().unwrap();
+        // By field name: HDV's axial field is `s`.
+        assert_eq!(
+            s.field_damping(&system).unwrap(),
+            [("s".to_string(), 0.005), ("u2".to_string(), 0.01)]
+        );
+        // Without the table, nothing is damped.
+        let plain = Scene::parse(GOOD, "good.toml", Path::new(".")).unwrap();
+        assert!(plain.damping.is_empty());
+    }
+
+    #[test]
+    fn a_field_damped_twice_is_refused_at_the_second_key() {
+        let e = with_damping("axial = 0.01\ns = 0.02").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("damping.s"));
+        assert!(e.message.contains("damps the field `s` again (`damping.axial`)"), "{e}");
+        assert!(e.position.is_some());
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 64, ..Default::default() })]
+
+        /// Any key and number in `[damping]`: accepted exactly when the key
+        /// names a field with modes and the ratio is finite in `[0, 1)`;
+        /// otherwise a located error at `damping.KEY`. Never a panic.
+        #[test]
+        fn any_damping_entry_is_accepted_or_located(
+            key in proptest::sample::select(vec!["axial", "s", "u2", "u3", "u1", "w3", "U2"]),
+            v in proptest::prop_oneof![
+                proptest::num::f64::ANY,
+                -2.0f64..2.0,
+                proptest::strategy::Just(0.0),
+                proptest::strategy::Just(1.0),
+            ],
+        ) {
+            let value = if v.is_nan() { "nan".to_string() } else if v.is_infinite() {
+                if v > 0.0 { "inf".to_string() } else { "-inf".to_string() }
+            } else { format!("{v:?}") };
+            let r = with_damping(&format!("{key} = {value}"));
+            let has_modes = matches!(key, "axial" | "s" | "u2");
+            let good = has_modes && v.is_finite() && (0.0..1.0).contains(&v);
+            match r {
+                Ok(s) => {
+                    proptest::prop_assert!(good, "accepted {key} = {value}");
+                    proptest::prop_assert_eq!(s.damping, vec![(key.to_string(), v)]);
+                }
+                Err(e) => {
+                    proptest::prop_assert!(!good, "refused {key} = {value}: {e}");
+                    let want = format!("damping.{key}");
+                    proptest::prop_assert_eq!(e.key.as_deref(), Some(want.as_str()), "{}", e);
+                    proptest::prop_assert!(e.position.is_some(), "{}", e);
+                }
+            }
+        }
+    }
 }
