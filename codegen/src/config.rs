@@ -268,6 +268,15 @@ impl Config {
             let scene = crate::scene_file::Scene::load(path)
                 .map_err(|e| GenerateError::SceneFile(e.to_string()))?;
             let sys = scene.system()?;
+            // The generated kernels have no damping slot yet: refuse rather
+            // than silently drop the scene's damping (`kanegen simulate`,
+            // the exports and the engine's library API apply it).
+            if let Some((key, _)) = scene.damping.iter().find(|(_, z)| *z != 0.0) {
+                return Err(GenerateError::SceneFile(format!(
+                    "{}: `damping.{key}`: build-script kernels do not carry modal damping yet; use the engine (`kanegen_engine::run`, `kanegen simulate`) or `kanegen export c` for a damped scene, or remove the [damping] table",
+                    path.display()
+                )));
+            }
             let modes = scene
                 .field_modes(&sys)
                 .map_err(|e| GenerateError::SceneFile(format!("{}: {e}", path.display())))?;
@@ -732,6 +741,18 @@ mod tests {
                 .contains("no value for constant(s) rho, EA, EIzz"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_damped_scene_file_is_refused_not_silently_undamped() {
+        let dir = std::env::temp_dir().join(format!("kanegen-config-damped-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("damped.toml");
+        let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/scenes/damped-free-decay.toml");
+        std::fs::copy(scene, &p).unwrap();
+        let e = Config::new().scene_file(&p).out_dir(&dir).generate().unwrap_err();
+        assert!(e.to_string().contains("`damping.u2`: build-script kernels do not carry modal damping yet"), "{e}");
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]
