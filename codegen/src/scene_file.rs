@@ -35,6 +35,22 @@
 //! output_every = 0.1
 //! ```
 //!
+//! An optional `[damping]` table (an extension) gives a modal damping
+//! ratio per field, keyed like `[modes]` (`u2 = 0.02`). For a damped field
+//! with mass block `M_ff` and *elastic* stiffness block `K_ff` (the constant
+//! stiffness terms, not the motion-dependent corrections), the field's own
+//! modes at rest are `K_ff phi_k = omega_k^2 M_ff phi_k`, `Phi^T M_ff Phi =
+//! I`, and `C_ff = M_ff Phi diag(2 zeta omega_k) Phi^T M_ff` joins the
+//! velocity matrix: the issue's `C = 2 zeta sqrt(K) sqrt(M)` in modal
+//! coordinates, each mode alone decaying as `exp(-zeta omega_k t)`
+//! ([`kanegen_runtime::generic::damping`]). Blocks between fields get none.
+//! Coupling between fields and motion-dependent stiffness change the modes
+//! of the running system, so its effective damping ratios differ from the
+//! ratios given (they are defined on the elastic modes at rest). A ratio
+//! must be finite, `>= 0` and `< 1` (overdamping is refused: a ratio of 2
+//! is more likely a misspelt 2 %), and a field with 0 modes cannot be
+//! damped (an error, as an `[initial]` value for it is).
+//!
 //! Every problem is reported as a [`SceneError`] naming the file, the line
 //! and column, the dotted key and what was expected.
 
