@@ -29,6 +29,12 @@ pub enum ExportCommand {
         /// The folder to write into (created if missing).
         #[arg(short, long, value_name = "DIR")]
         output: PathBuf,
+        /// The C identifier prefixed to every symbol and naming the files
+        /// (`PREFIX.h`, `PREFIX.c`, `PREFIX_rhs`, ...); default: the scene
+        /// file's stem, made an identifier (`lateral-translation.toml` gives
+        /// `lateral_translation`).
+        #[arg(long, value_name = "PREFIX")]
+        prefix: Option<String>,
     },
     /// The matrices `A, B, C, D`, the initial state and the names of states,
     /// inputs and outputs, as JSON, for a scene whose system is
@@ -65,9 +71,13 @@ pub fn run(cmd: &ExportCommand) -> Result<(), CliError> {
             );
             Ok(())
         }
-        ExportCommand::C { scene, output } => {
+        ExportCommand::C {
+            scene,
+            output,
+            prefix,
+        } => {
             let scene = Scene::load(scene)?;
-            let prefix = scene.ident();
+            let prefix = prefix.clone().unwrap_or_else(|| scene.ident());
             let files = export::c::c_files(&scene, &prefix)?;
             export::c::write_files(&files, output)?;
             Ok(())
