@@ -41,7 +41,15 @@ fn compile_and_run(dir: &Path, extra: &[&str]) -> String {
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let exe = dir.join("simulate");
     let status = Command::new(&cc)
-        .args(["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-I"])
+        .args([
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-I",
+        ])
         .arg(dir)
         .arg(Path::new(ROOT).join("examples/export/simulate.c"))
         .arg(dir.join("kg.c"))
@@ -49,9 +57,20 @@ fn compile_and_run(dir: &Path, extra: &[&str]) -> String {
         .arg(&exe)
         .status()
         .unwrap_or_else(|e| panic!("the C compiler `{cc}` cannot be run ({e}); set CC"));
-    assert!(status.success(), "examples/export/simulate.c does not compile");
-    let out = Command::new(&exe).args(["20", "0.02"]).args(extra).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        status.success(),
+        "examples/export/simulate.c does not compile"
+    );
+    let out = Command::new(&exe)
+        .args(["20", "0.02"])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8(out.stdout).unwrap()
 }
 
@@ -82,7 +101,15 @@ fn check(dir: &Path, scene: &str, extra: &[&str]) {
 #[test]
 fn the_c_example_reproduces_simulate_and_takes_a_tuned_constant() {
     let dir = scratch();
-    kanegen(&["export", "c", SCENE, "-o", dir.to_str().unwrap(), "--prefix", "kg"]);
+    kanegen(&[
+        "export",
+        "c",
+        SCENE,
+        "-o",
+        dir.to_str().unwrap(),
+        "--prefix",
+        "kg",
+    ]);
     assert!(dir.join("kg.h").is_file() && dir.join("kg.c").is_file());
     check(&dir, SCENE, &[]);
 
@@ -109,7 +136,15 @@ fn the_c_example_reproduces_simulate_and_takes_a_tuned_constant() {
 #[test]
 fn a_bad_prefix_is_refused_by_name() {
     let out = Command::new(env!("CARGO_BIN_EXE_kanegen"))
-        .args(["export", "c", SCENE, "-o", "/tmp/never-written", "--prefix", "9lives"])
+        .args([
+            "export",
+            "c",
+            SCENE,
+            "-o",
+            "/tmp/never-written",
+            "--prefix",
+            "9lives",
+        ])
         .current_dir(ROOT)
         .output()
         .unwrap();

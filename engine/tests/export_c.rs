@@ -137,6 +137,11 @@ fn close(what: &str, c: &[f64], r: &[f64]) {
         .iter()
         .zip(r)
         .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    // Shown with `--nocapture`: the measured agreement, for notes.
+    eprintln!(
+        "{what}: C vs Rust, max relative difference {:.1e}",
+        err / scale
+    );
     assert!(
         err <= TOL * scale,
         "{what}: C and Rust differ by {err:e} (relative {:e}, tolerance {TOL:e})\nC:    {c:?}\nRust: {r:?}",
