@@ -745,13 +745,25 @@ mod tests {
 
     #[test]
     fn a_damped_scene_file_is_refused_not_silently_undamped() {
-        let dir = std::env::temp_dir().join(format!("kanegen-config-damped-{}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("kanegen-config-damped-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("damped.toml");
-        let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/scenes/damped-free-decay.toml");
+        let scene = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../examples/scenes/damped-free-decay.toml"
+        );
         std::fs::copy(scene, &p).unwrap();
-        let e = Config::new().scene_file(&p).out_dir(&dir).generate().unwrap_err();
-        assert!(e.to_string().contains("`damping.u2`: build-script kernels do not carry modal damping yet"), "{e}");
+        let e = Config::new()
+            .scene_file(&p)
+            .out_dir(&dir)
+            .generate()
+            .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("`damping.u2`: build-script kernels do not carry modal damping yet"),
+            "{e}"
+        );
         let _ = std::fs::remove_dir_all(dir);
     }
 

@@ -14,7 +14,9 @@
 //! the scene's assembled matrices are emitted instead and
 //! `PREFIX_CONSTANTS_TUNABLE` is 0. The scene's motion profiles are built in
 //! (the table spline is the runtime's own, from its knots and slopes); a
-//! signal of kind `input` is read from `u` (value, then rate).
+//! signal of kind `input` is read from `u` (value, then rate). A scene's
+//! modal damping ([`CDamping`]) joins the constant group's velocity matrix,
+//! as `2 zeta sqrt(c_K c_M) N_C` (a square root of a monomial) when tunable.
 //!
 //! The C needs a C99 compiler and the C math library (`-lm`), nothing else:
 //! it includes only `<math.h>`, `<string.h>` and `<stddef.h>` and never
@@ -242,13 +244,12 @@ impl Init<'_> {
         let scale = if d.under_sqrt.is_empty() {
             lit(d.coeff)
         } else {
-            let root = scale_expr(1.0, &under, self.names).map_err(|message| {
-                EmitError::KernelValue {
+            let root =
+                scale_expr(1.0, &under, self.names).map_err(|message| EmitError::KernelValue {
                     model: self.model.clone(),
                     what: what.clone(),
                     message,
-                }
-            })?;
+                })?;
             format!("{} * sqrt({root})", lit(d.coeff))
         };
         let code = self.part_scaled(&under, &scale, &what, dst, ld, r0, c0)?;

@@ -1147,7 +1147,8 @@ impl Ctx<'_> {
             }
         }
         damping.sort_by_key(|(k, _)| {
-            field_for_key(&system, k).and_then(|f| system.fields.iter().position(|g| g.name == f.name))
+            field_for_key(&system, k)
+                .and_then(|f| system.fields.iter().position(|g| g.name == f.name))
         });
 
         Ok(Scene {
@@ -1474,7 +1475,11 @@ output_every = 0.1
     fn a_field_damped_twice_is_refused_at_the_second_key() {
         let e = with_damping("axial = 0.01\ns = 0.02").unwrap_err();
         assert_eq!(e.key.as_deref(), Some("damping.s"));
-        assert!(e.message.contains("damps the field `s` again (`damping.axial`)"), "{e}");
+        assert!(
+            e.message
+                .contains("damps the field `s` again (`damping.axial`)"),
+            "{e}"
+        );
         assert!(e.position.is_some());
     }
 

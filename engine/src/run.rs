@@ -491,7 +491,9 @@ pub fn assemble_with(scene: &Scene, how: Specialize) -> Result<Assembled, Error>
         ))));
     }
     let modes = scene.field_modes(&system).map_err(|e| Error::new(at(&e)))?;
-    let damping = scene.field_damping(&system).map_err(|e| Error::new(at(&e)))?;
+    let damping = scene
+        .field_damping(&system)
+        .map_err(|e| Error::new(at(&e)))?;
     let motion = motion(scene, &system)?;
     let mut time_invariant = motion.is_time_invariant();
     let (system, modes, dropped) = match how {

@@ -75,7 +75,11 @@ fn free_decay_of_one_mode_matches_zeta_omega() {
         "axial = 0\nu2 = 1\nu3 = 0",
         &format!("[damping]\nu2 = {zeta}"),
     ));
-    let undamped = assemble_with(&parse(&at_rest("axial = 0\nu2 = 1\nu3 = 0", "")), Specialize::Scene).unwrap();
+    let undamped = assemble_with(
+        &parse(&at_rest("axial = 0\nu2 = 1\nu3 = 0", "")),
+        Specialize::Scene,
+    )
+    .unwrap();
     let m = undamped.system.mass_matrix()[(0, 0)];
     let k = undamped.system.elastic_stiffness()[(0, 0)];
     let omega = (k / m).sqrt();
@@ -84,7 +88,10 @@ fn free_decay_of_one_mode_matches_zeta_omega() {
     // L^4))`, `(beta_1 L)^2 = 3.516015` (Blevins, Formulas for natural
     // frequency and mode shape, table 8-1): a check of the reference itself.
     let cantilever = 3.516_015 * (1.4e4f64 / (1.2 * 1e4)).sqrt();
-    assert!((omega - cantilever).abs() < 1e-6 * cantilever, "{omega} vs {cantilever}");
+    assert!(
+        (omega - cantilever).abs() < 1e-6 * cantilever,
+        "{omega} vs {cantilever}"
+    );
     let period = 2.0 * std::f64::consts::PI / (omega * (1.0 - zeta * zeta).sqrt());
     scene.solve.output_every = period;
     scene.solve.t_end = 10.0 * period;
@@ -97,8 +104,13 @@ fn free_decay_of_one_mode_matches_zeta_omega() {
     let rate = decay_rate(&tip, period);
     let want = zeta * omega;
     let rel = (rate - want).abs() / want;
-    eprintln!("1 mode: omega_1 = {omega:.12} rad/s, zeta omega = {want:.12e}, measured {rate:.12e}, relative {rel:.2e}");
-    assert!(rel < 1e-6, "decay rate {rate} vs zeta omega_1 {want} (relative {rel:e})");
+    eprintln!(
+        "1 mode: omega_1 = {omega:.12} rad/s, zeta omega = {want:.12e}, measured {rate:.12e}, relative {rel:.2e}"
+    );
+    assert!(
+        rel < 1e-6,
+        "decay rate {rate} vs zeta omega_1 {want} (relative {rel:e})"
+    );
 }
 
 /// Three bending modes, started in the first eigenvector of the field's
@@ -134,8 +146,13 @@ fn free_decay_of_the_first_of_three_modes_matches_zeta_omega() {
     let rate = decay_rate(&modal, period);
     let want = zeta * omega;
     let rel = (rate - want).abs() / want;
-    eprintln!("3 modes: omega_1 = {omega:.12} rad/s, zeta omega = {want:.12e}, measured {rate:.12e}, relative {rel:.2e}");
-    assert!(rel < 1e-6, "decay rate {rate} vs zeta omega_1 {want} (relative {rel:e})");
+    eprintln!(
+        "3 modes: omega_1 = {omega:.12} rad/s, zeta omega = {want:.12e}, measured {rate:.12e}, relative {rel:.2e}"
+    );
+    assert!(
+        rel < 1e-6,
+        "decay rate {rate} vs zeta omega_1 {want} (relative {rel:e})"
+    );
     // The rest of the state stays in mode 1: q(t) = (phi^T M q) phi.
     for y in &sol.states {
         let q = y.rows(0, n).into_owned();
@@ -199,7 +216,11 @@ output_every = 0.1
             if inside(i) && inside(j) {
                 assert_eq!(gd[(i, j)], gp[(i, j)] + c[(i, j)], "({i}, {j})");
             } else {
-                assert_eq!(gd[(i, j)], gp[(i, j)], "({i}, {j}) outside the u2 block changed");
+                assert_eq!(
+                    gd[(i, j)],
+                    gp[(i, j)],
+                    "({i}, {j}) outside the u2 block changed"
+                );
                 assert_eq!(c[(i, j)], 0.0);
             }
         }

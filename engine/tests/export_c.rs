@@ -501,7 +501,11 @@ fn modal_damping_matches_rust_and_follows_the_constants() {
     let s = parse(&text, "hdv-damped.toml");
     let files = c_files(&s, "kg").unwrap();
     assert!(files.tunable, "{}", files.header);
-    assert!(files.source.contains("modal damping of `u2`"), "{}", files.source);
+    assert!(
+        files.source.contains("modal damping of `u2`"),
+        "{}",
+        files.source
+    );
     assert!(files.source.contains("sqrt("), "{}", files.source);
     compare(&s, &s, None, "hdv_damped", 1.0);
 

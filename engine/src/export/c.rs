@@ -15,16 +15,16 @@ use std::io::Write as _;
 use std::path::Path;
 
 use kanegen::emit_c::{CDamping, CExport, CSignal, check_prefix, emit_c};
-use kanegen_runtime::generic::separate::{Separated, separate};
 use kanegen_runtime::generic::damping::modal_damping;
 use kanegen_runtime::generic::separate::Part;
+use kanegen_runtime::generic::separate::{Separated, separate};
 use kanegen_runtime::generic::{GenericSystem, Parameters, output_matrices, term_matrices};
 use kanegen_runtime::ir::{DerivedSystem, TermKind};
 use kanegen_runtime::profile::BoundMotion;
-use nalgebra::DMatrix;
-use std::collections::BTreeMap;
 use kanegen_runtime::profile::Profile;
 use kanegen_runtime::system::Outputs as _;
+use nalgebra::DMatrix;
+use std::collections::BTreeMap;
 
 use crate::output::AtomicFile;
 use crate::run::{Specialize, assemble_with, initial_state};
@@ -148,23 +148,24 @@ pub fn c_files(scene: &Scene, prefix: &str) -> Result<CFiles, Error> {
         // (the matrices are then the scene's, consistently).
         not_tunable = Some(why);
     }
-    let (separated, damping) = if not_tunable.is_some() && damping.iter().any(|d| !d.under_sqrt.is_empty()) {
-        let terms = term_matrices(&spec.system, &params).map_err(|e| model_err(&e))?;
-        let outputs = output_matrices(&spec.system, &params).map_err(|e| model_err(&e))?;
-        let baked = c_damping(
-            &spec.system,
-            &a.system,
-            &params.constants,
-            &ratios,
-            &separated,
-            false,
-        )
+    let (separated, damping) =
+        if not_tunable.is_some() && damping.iter().any(|d| !d.under_sqrt.is_empty()) {
+            let terms = term_matrices(&spec.system, &params).map_err(|e| model_err(&e))?;
+            let outputs = output_matrices(&spec.system, &params).map_err(|e| model_err(&e))?;
+            let baked = c_damping(
+                &spec.system,
+                &a.system,
+                &params.constants,
+                &ratios,
+                &separated,
+                false,
+            )
             .map_err(|e| Error::new(at(&e)))?
             .0;
-        (Separated::baked(&terms, &outputs), baked)
-    } else {
-        (separated, damping)
-    };
+            (Separated::baked(&terms, &outputs), baked)
+        } else {
+            (separated, damping)
+        };
     let profiles = a.system.motion().profiles();
     let signals: Vec<CSignal> = spec
         .system
@@ -278,7 +279,7 @@ fn c_damping(
                 });
             }
         }
-        let single = |parts: &[Part], what: &str| -> Result<(Vec<(String, i32)>, DMatrix<f64>), String> {
+        let single = |parts: &[Part], what: &str| -> Result<Monomial, String> {
             let Some(first) = parts.first() else {
                 return Err(format!("the field `{field}` has no {what} terms"));
             };
@@ -293,7 +294,10 @@ fn c_damping(
             }
             Ok((first.constants.clone(), m))
         };
-        let (m_pow, n_m, k_pow, n_k) = match (single(&mass, "mass"), single(&stiffness, "elastic stiffness")) {
+        let (m_pow, n_m, k_pow, n_k) = match (
+            single(&mass, "mass"),
+            single(&stiffness, "elastic stiffness"),
+        ) {
             (Ok((mp, nm)), Ok((kp, nk))) => (mp, nm, kp, nk),
             (Err(e), _) | (_, Err(e)) => {
                 why.get_or_insert(format!("modal damping: {e}"));
@@ -306,7 +310,8 @@ fn c_damping(
                 "internal error: export c: the field `{field}` is damped without a ratio"
             ));
         };
-        let n_c = modal_damping(&n_m, &n_k, zeta).map_err(|e| format!("modal damping of `{field}`: {e}"))?;
+        let n_c = modal_damping(&n_m, &n_k, zeta)
+            .map_err(|e| format!("modal damping of `{field}`: {e}"))?;
         let under_sqrt = merge(&m_pow, &k_pow);
         let d = CDamping {
             field: field.clone(),
@@ -314,11 +319,15 @@ fn c_damping(
             under_sqrt,
             matrix: n_c,
         };
-        let scale = Part { coeff: 1.0, constants: d.under_sqrt.clone(), matrix: DMatrix::zeros(0, 0) }
-            .scale(constants)
-            .sqrt();
+        let scale = Part {
+            coeff: 1.0,
+            constants: d.under_sqrt.clone(),
+            matrix: DMatrix::zeros(0, 0),
+        }
+        .scale(constants)
+        .sqrt();
         let err = (&d.matrix * scale - &c_ff).amax() / c_ff.amax();
-        if !(err <= DAMPING_TOLERANCE) {
+        if err.is_nan() || err > DAMPING_TOLERANCE {
             return Err(format!(
                 "internal error: export c: the separated modal damping of `{field}` differs from the assembled one by {err:e} (relative)"
             ));
@@ -327,6 +336,9 @@ fn c_damping(
     }
     Ok((out, why))
 }
+
+/// A monomial in the constants (powers by name) times a unit-body matrix.
+type Monomial = (Vec<(String, i32)>, DMatrix<f64>);
 
 /// The product of two monomials (powers added, zero powers dropped, sorted
 /// by name as [`Part::constants`] is).

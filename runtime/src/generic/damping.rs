@@ -48,7 +48,9 @@ pub fn modal_damping(
         ));
     }
     if !(zeta.is_finite() && zeta >= 0.0) {
-        return Err(format!("the damping ratio {zeta} is not a finite number >= 0"));
+        return Err(format!(
+            "the damping ratio {zeta} is not a finite number >= 0"
+        ));
     }
     if n == 0 || zeta == 0.0 {
         return Ok(DMatrix::zeros(n, n));
@@ -109,11 +111,8 @@ mod tests {
     #[test]
     fn modal_coordinates_diagonalize_the_damping() {
         let m = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.1, 0.3, 1.5, 0.2, 0.1, 0.2, 1.0]);
-        let k = DMatrix::from_row_slice(
-            3,
-            3,
-            &[40.0, -5.0, 1.0, -5.0, 300.0, 7.0, 1.0, 7.0, 2000.0],
-        );
+        let k =
+            DMatrix::from_row_slice(3, 3, &[40.0, -5.0, 1.0, -5.0, 300.0, 7.0, 1.0, 7.0, 2000.0]);
         let zeta = 0.03;
         let c = modal_damping(&m, &k, zeta).unwrap();
         // Generalized eigenvectors from the same reduction, independently
