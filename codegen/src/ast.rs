@@ -155,6 +155,7 @@ pub struct Frame {
 ///     position r = x * a1;
 ///     velocity = vO + cross(w, r + u) + dt_A(u);      // or: velocity auto;
 ///     strain_energy = 1/2 * EA * d(s, x)^2 + 1/2 * EIzz * d(u2, x, 2)^2;
+///     dissipation = 1/2 * eta * EIzz * d(dt_A(u2), x, 2)^2;   // optional
 ///     point_mass m_tip at L;
 ///     check partial_velocity(u2) = ...;               // or: use partial_velocity(u2) = ...;
 ///     check acceleration = ...;
@@ -185,6 +186,11 @@ pub struct Body {
     pub velocity: Option<Velocity>,
     /// Strain energy per unit length.
     pub strain_energy: Option<Expr>,
+    /// Rayleigh dissipation function per unit length, a quadratic form in
+    /// the rates of the fields (`1/2 * eta * EIzz * d(dt_A(u2), x, 2)^2`):
+    /// its generalized active force is `-dR/d(qdot_r)` (see
+    /// [`crate::check`] for what is accepted).
+    pub dissipation: Option<Expr>,
     /// Point masses attached to the body.
     pub point_masses: Vec<PointMass>,
     /// Hand-stated partial velocities or acceleration.

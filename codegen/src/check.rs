@@ -22,7 +22,17 @@
 //!   only of expanded fields, and hand-stated partial velocities name
 //!   expanded fields;
 //! - the required items are present: `density`, `strain_energy`,
-//!   `displacement`, `position` (`velocity` is optional: `auto`).
+//!   `displacement`, `position` (`velocity` is optional: `auto`);
+//! - the optional `dissipation` (a Rayleigh dissipation function per unit
+//!   length) is a scalar that depends on a rate: a `dt_A(...)` (or
+//!   `dt_N(...)`) of an expression of the fields, written in the item itself
+//!   or in a let-binding it uses. Inside the dissipation `dt_A` also takes
+//!   scalars (`dt_A(u2)`: the rate of a field). A dissipation without any
+//!   rate (`1/2 * EA * d(s, x)^2`) is refused: it is a strain energy. That
+//!   it is exactly a quadratic form in the rates (Rayleigh's
+//!   `R = 1/2 qdot^T C qdot`, with `C` made of constants, the spatial
+//!   variable and mode functions, no coordinate and no motion signal) is
+//!   checked by `derive`, which sees the expanded form.
 //!
 //! Time derivatives of the frame's signals are implied, named `d` + the
 //! signal (`dw1`, `dv2`); they may be used in hand-stated items only.
@@ -221,6 +231,8 @@ struct Ctx {
     hand: bool,
     /// An unknown name here is most likely a field never expanded.
     field_expected: bool,
+    /// Inside the dissipation: `dt_A` also takes scalars (rates of fields).
+    rates: bool,
 }
 
 /// (field index, derivative order, through which let-binding).
@@ -470,6 +482,32 @@ impl<'a> Checker<'a> {
         {
             self.report.items.push(("strain_energy".into(), t));
         }
+        if let Some(e) = &body.dissipation {
+            let dctx = Ctx {
+                rates: true,
+                ..ctx
+            };
+            if let Some(t) = self.expect(e, Ty::Scalar, "the dissipation", dctx) {
+                if self.has_rate(e, 0) {
+                    self.report.items.push(("dissipation".into(), t));
+                } else {
+                    let first = body.fields.first().map_or("u2", |f| f.name.text.as_str());
+                    self.error(
+                        Diagnostic::new("the dissipation does not depend on any rate", full_span(e))
+                            .with_label(
+                                "no `dt_A(...)` of a field here: this is a strain energy, \
+                                 not a dissipation",
+                            )
+                            .with_help(format!(
+                                "a Rayleigh dissipation function is quadratic in the rates, \
+                                 e.g. `dissipation = 1/2 * eta * EIzz * d(dt_A({first}), {}, 2)^2;`; \
+                                 put energies of the deformation in `strain_energy`",
+                                body.var.text
+                            )),
+                    );
+                }
+            }
+        }
         for pm in &body.point_masses {
             let _ = self.limit(&pm.mass, false, "a point mass");
             let _ = self.limit(&pm.at, false, "a point mass's position");
@@ -494,6 +532,7 @@ impl<'a> Checker<'a> {
             let hctx = Ctx {
                 hand: true,
                 field_expected: false,
+                rates: false,
             };
             if let Some(t) = self.expect(&h.value, Ty::Vector, what, hctx) {
                 self.report.items.push((key, t));
@@ -647,6 +686,7 @@ impl<'a> Checker<'a> {
             let ctx = Ctx {
                 hand: false,
                 field_expected: kind == DefKind::Displacement,
+                rates: false,
             };
             let t = match kind {
                 DefKind::Let => self.ty(value, ctx),
@@ -1042,6 +1082,10 @@ impl<'a> Checker<'a> {
                 if !self.arity(func, args, span, &[1], &form) {
                     return None;
                 }
+                if ctx.rates {
+                    // The rate of a scalar (a field) in the dissipation.
+                    return self.ty(&args[0], ctx);
+                }
                 let what = format!("the argument of `{n}`");
                 self.expect(&args[0], Ty::Vector, &what, ctx)
             }
@@ -1238,6 +1282,57 @@ impl<'a> Checker<'a> {
         true
     }
 
+    /// Whether `e` mentions a field, directly or through definitions.
+    fn mentions_field(&self, e: &Expr, depth: usize) -> bool {
+        if depth > MAX_LET_CHAIN * 8 {
+            return false;
+        }
+        match e {
+            Expr::Number { .. } => false,
+            Expr::Ident(n) => match self.syms.get(&n.text).map(|s| s.kind) {
+                Some(Kind::Field(_)) => true,
+                Some(Kind::Def(j)) => self
+                    .defs
+                    .get(j)
+                    .is_some_and(|d| self.mentions_field(d.value, depth + 1)),
+                _ => false,
+            },
+            Expr::Neg { expr, .. } => self.mentions_field(expr, depth + 1),
+            Expr::Binary { lhs, rhs, .. } => {
+                self.mentions_field(lhs, depth + 1) || self.mentions_field(rhs, depth + 1)
+            }
+            Expr::Call { args, .. } => args.iter().any(|a| self.mentions_field(a, depth + 1)),
+        }
+    }
+
+    /// Whether `e` contains a time derivative (`dt_A`, `dt_N`) of an
+    /// expression of the fields, directly or through definitions.
+    fn has_rate(&self, e: &Expr, depth: usize) -> bool {
+        if depth > MAX_LET_CHAIN * 8 {
+            return false;
+        }
+        match e {
+            Expr::Number { .. } => false,
+            Expr::Ident(n) => match self.syms.get(&n.text).map(|s| s.kind) {
+                Some(Kind::Def(j)) => self
+                    .defs
+                    .get(j)
+                    .is_some_and(|d| self.has_rate(d.value, depth + 1)),
+                _ => false,
+            },
+            Expr::Neg { expr, .. } => self.has_rate(expr, depth + 1),
+            Expr::Binary { lhs, rhs, .. } => {
+                self.has_rate(lhs, depth + 1) || self.has_rate(rhs, depth + 1)
+            }
+            Expr::Call { func, args, .. } => {
+                let is_dt = func.text == "dt_N" || func.text == self.dt_frame;
+                args.iter().any(|a| {
+                    (is_dt && self.mentions_field(a, depth + 1)) || self.has_rate(a, depth + 1)
+                })
+            }
+        }
+    }
+
     // ------------------------------------------------------------------
     // Derivative orders
 
@@ -1251,6 +1346,7 @@ impl<'a> Checker<'a> {
             roots.push(e);
         }
         roots.extend(body.strain_energy.iter());
+        roots.extend(body.dissipation.iter());
         roots.extend(body.hand_stated.iter().map(|h| &h.value));
         for r in roots {
             let mut out = Vec::new();

@@ -8,7 +8,9 @@
 //!    each field's generalized speeds, and its acceleration `dN(vP)/dt`.
 //! 3. Form, per field `a`, the integrands of Kane's equation
 //!    `int rho (dvP/dqdot_{a,i}) . aP dx + sum_points m (dvP/dqdot_{a,i}) . aP
-//!    + int dU'/dq_{a,i} dx = 0` (`U'` the strain energy density).
+//!    + int dU'/dq_{a,i} dx + int dR'/dqdot_{a,i} dx = 0` (`U'` the strain
+//!    energy density, `R'` the Rayleigh dissipation density: the generalized
+//!    active force of the dissipation is `F_r = -dR/dqdot_r`).
 //!
 //! Nothing here knows the seed paper's beam: every model-specific fact comes
 //! from the description. Collection into the term table is `linearize`'s job.
@@ -95,7 +97,8 @@ pub enum Site {
 pub struct Contribution {
     /// Where.
     pub site: Site,
-    /// What it is, for the audit: "inertia", "point inertia", "elastic".
+    /// What it is, for the audit: "inertia", "point inertia", "elastic",
+    /// "dissipation".
     pub source: &'static str,
     /// The integrand (already multiplied by density or point mass).
     pub integrand: Expr,
@@ -135,6 +138,9 @@ pub struct Kinematics {
     pub acceleration: Vector,
     /// Strain energy density (second order).
     pub strain_energy: Expr,
+    /// Rayleigh dissipation density (a quadratic form in the rates; zero
+    /// without a `dissipation` item).
+    pub dissipation: Expr,
     /// Per field, the parts of its Kane equation.
     pub equations: Vec<Vec<Contribution>>,
     /// Hand-stated items and how they compare.
@@ -398,6 +404,55 @@ fn divisor_kind(b: &Expr) -> &'static str {
     }
 }
 
+/// Checks that `r` (the dissipation, truncated to second order in the
+/// coordinates and rates, all that the linearized equations see) is
+/// Rayleigh's form `1/2 qdot^T C qdot`: every monomial is the product of
+/// exactly two rates (coordinates differentiated once in time) and of
+/// constants, the spatial variable and mode functions; no coordinate, no
+/// acceleration, no motion signal (a motion-dependent dissipation would not
+/// be a constant damping matrix).
+fn rayleigh_form(r: &Expr) -> Result<Expr, String> {
+    if r.is_zero() {
+        return Err("the dissipation is zero to second order in the rates: \
+                    it must be a quadratic form in the rates, e.g. \
+                    `1/2 * eta * EIzz * d(dt_A(u2), x, 2)^2`"
+            .into());
+    }
+    for m in r.terms() {
+        let mut rates = 0;
+        for (a, p) in &m.atoms {
+            match a {
+                Atom::Coord { order: 1, .. } => rates += p.unsigned_abs(),
+                Atom::Coord { order, .. } => {
+                    return Err(format!(
+                        "the dissipation must be a quadratic form in the rates only \
+                         (Rayleigh's `1/2 qdot^T C qdot`), but a term has a {} of a field",
+                        if *order == 0 {
+                            "coordinate (not a rate)"
+                        } else {
+                            "second time derivative"
+                        }
+                    ));
+                }
+                Atom::Signal { .. } => {
+                    return Err("the dissipation must be a quadratic form in the rates \
+                                with constant coefficients, but a term depends on a \
+                                motion signal"
+                        .into());
+                }
+                _ => {}
+            }
+        }
+        if rates != 2 {
+            return Err(format!(
+                "the dissipation must be quadratic in the rates (Rayleigh's \
+                 `1/2 qdot^T C qdot`), but a term is of degree {rates} in them"
+            ));
+        }
+    }
+    Ok(r.clone())
+}
+
 /// `sum_n phi_{f,n}(x) q_{f,n}`.
 fn field_sum(f: u16) -> Expr {
     // One monomial: the mode and the coordinate share the summation index.
@@ -583,6 +638,22 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
         Some(e) => try_or_push!(lw.scalar(e), Expr::zero(), (e).span()),
         None => Expr::zero(),
     };
+    let dissipation = match &model.body.dissipation {
+        Some(e) => {
+            let r = try_or_push!(lw.scalar(e), Expr::zero(), (e).span());
+            match rayleigh_form(&r.truncate(2)) {
+                Ok(r) => r,
+                Err(message) => {
+                    errors.push(DeriveError {
+                        message,
+                        span: crate::parse::full_span(e),
+                    });
+                    Expr::zero()
+                }
+            }
+        }
+        None => Expr::zero(),
+    };
     let mut point_masses = Vec::new();
     for pm in &model.body.point_masses {
         let m = try_or_push!(lw.scalar(&pm.mass), Expr::zero(), pm.mass.span());
@@ -651,6 +722,15 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
             source: "elastic",
             integrand: strain_energy.d_coord(f as u16, 0).truncate(1),
         });
+        if !dissipation.is_zero() {
+            // Kane's active force of the dissipation is -dR/dqdot; on the
+            // left-hand side, next to dU/dq, it is +dR/dqdot.
+            parts.push(Contribution {
+                site: Site::Body,
+                source: "dissipation",
+                integrand: dissipation.d_coord(f as u16, 1).truncate(1),
+            });
+        }
         equations.push(parts);
     }
 
@@ -669,6 +749,7 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
         partial_velocities,
         acceleration,
         strain_energy,
+        dissipation,
         equations,
         hand,
     })

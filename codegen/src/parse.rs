@@ -23,6 +23,7 @@
 //!              | "position" NAME "=" expr ";"
 //!              | "velocity" ("=" expr | "auto") ";"
 //!              | "strain_energy" "=" expr ";"
+//!              | "dissipation" "=" expr ";"
 //!              | "point_mass" expr "at" expr ";"
 //!              | ("check" | "use") "partial_velocity" "(" NAME ")" "=" expr ";"
 //!              | ("check" | "use") "acceleration" "=" expr ";"
@@ -75,6 +76,7 @@ mod kw {
     syn::custom_keyword!(velocity);
     syn::custom_keyword!(auto);
     syn::custom_keyword!(strain_energy);
+    syn::custom_keyword!(dissipation);
     syn::custom_keyword!(point_mass);
     syn::custom_keyword!(at);
     syn::custom_keyword!(check);
@@ -99,6 +101,7 @@ const BODY_KEYWORDS: &[&str] = &[
     "position",
     "velocity",
     "strain_energy",
+    "dissipation",
     "point_mass",
     "check",
     "use",
@@ -704,6 +707,7 @@ enum BodyItem {
     Position(Let, Span),
     Velocity(Velocity, Span),
     StrainEnergy(Expr, Span),
+    Dissipation(Expr, Span),
     PointMass(PointMass),
     Hand(HandStated),
 }
@@ -868,6 +872,12 @@ impl Parse for BodyItem {
             let e = parse_expr(input)?;
             expect_semi(input, "the strain energy", full_span(&e))?;
             Ok(BodyItem::StrainEnergy(e, kw.span))
+        } else if input.peek(kw::dissipation) {
+            let kw: kw::dissipation = input.parse()?;
+            expect_eq(input, "`dissipation`")?;
+            let e = parse_expr(input)?;
+            expect_semi(input, "the dissipation", full_span(&e))?;
+            Ok(BodyItem::Dissipation(e, kw.span))
         } else if input.peek(kw::point_mass) {
             let kw: kw::point_mass = input.parse()?;
             let mass = parse_expr(input)?;
@@ -942,7 +952,7 @@ impl Parse for BodyItem {
                 "expected a body item",
                 format!("found {}", found(input)),
                 "body items are `density`, `field`, `let`, `displacement`, `position`, \
-                 `velocity`, `strain_energy`, `point_mass`, `check` and `use`",
+                 `velocity`, `strain_energy`, `dissipation`, `point_mass`, `check` and `use`",
             ))
         }
     }
@@ -1545,6 +1555,7 @@ fn assemble_body(raw: RawBody, diags: &mut Diagnostics) -> Body {
         position: None,
         velocity: None,
         strain_energy: None,
+        dissipation: None,
         point_masses: Vec::new(),
         hand_stated: Vec::new(),
     };
@@ -1553,6 +1564,7 @@ fn assemble_body(raw: RawBody, diags: &mut Diagnostics) -> Body {
     let mut position_kw = None;
     let mut velocity_kw = None;
     let mut strain_kw = None;
+    let mut dissipation_kw = None;
     for item in raw.items {
         match item {
             BodyItem::Density(e, kw) => {
@@ -1595,6 +1607,14 @@ fn assemble_body(raw: RawBody, diags: &mut Diagnostics) -> Body {
                 } else {
                     strain_kw = Some(kw);
                     body.strain_energy = Some(e);
+                }
+            }
+            BodyItem::Dissipation(e, kw) => {
+                if let Some(first) = dissipation_kw {
+                    dup(diags, kw, "dissipation", first);
+                } else {
+                    dissipation_kw = Some(kw);
+                    body.dissipation = Some(e);
                 }
             }
             BodyItem::PointMass(p) => body.point_masses.push(p),

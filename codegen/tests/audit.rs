@@ -92,3 +92,17 @@ fn json_is_the_term_table() {
     let back: kanegen::ir::DerivedSystem = serde_json::from_str(&json).unwrap();
     assert_eq!(back, d.system);
 }
+
+/// Issue 14 (dissipation): the HDV beam with a Kelvin-Voigt dissipation
+/// function on u2 and u3. Its audit is the HDV one plus one damping term per
+/// bending field, `eta EI int phi_i'' phi_j'' dx qdot_j`: exactly `eta`
+/// times the bending stiffness term (stiffness-proportional damping).
+#[test]
+fn kelvin_voigt_audit_text() {
+    let path = format!(
+        "{}/../examples/models/kelvin-voigt.kane",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let d = kanegen::derive_model(&path).unwrap_or_else(|e| panic!("{e}"));
+    insta::assert_snapshot!(render(&d, Format::Text));
+}
