@@ -491,7 +491,14 @@ impl<'a> Checker<'a> {
                 if self.has_rate(e, 0) {
                     self.report.items.push(("dissipation".into(), t));
                 } else {
-                    let first = body.fields.first().map_or("u2", |f| f.name.text.as_str());
+                    // An example on a field of the body, bending if any.
+                    let (first, order) = body
+                        .fields
+                        .iter()
+                        .find(|f| f.family.text == "bending")
+                        .map(|f| (f.name.text.as_str(), 2))
+                        .or_else(|| body.fields.first().map(|f| (f.name.text.as_str(), 1)))
+                        .unwrap_or(("u2", 2));
                     self.error(
                         Diagnostic::new("the dissipation does not depend on any rate", full_span(e))
                             .with_label(
@@ -500,7 +507,7 @@ impl<'a> Checker<'a> {
                             )
                             .with_help(format!(
                                 "a Rayleigh dissipation function is quadratic in the rates, \
-                                 e.g. `dissipation = 1/2 * eta * EIzz * d(dt_A({first}), {}, 2)^2;`; \
+                                 e.g. `dissipation = 1/2 * eta * EI * d(dt_A({first}), {}, {order})^2;`; \
                                  put energies of the deformation in `strain_energy`",
                                 body.var.text
                             )),

@@ -389,6 +389,8 @@ const TOKENS: &[&str] = &[
     "velocity",
     "auto",
     "strain_energy",
+    "dissipation",
+    "dt_A",
     "point_mass",
     "at",
     "check",
