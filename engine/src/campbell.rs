@@ -73,8 +73,29 @@ impl Default for Request {
     }
 }
 
-/// The CSV header.
-pub const HEADER: &str = "speed,mode,frequency,dimensionless,growth_rate,field,model,stable";
+/// The CSV header (a contract: columns are only ever added at the end).
+///
+/// `damping_ratio` is `zeta = -Re(s) / |s|` of the mode's eigenvalue `s`:
+/// 0 for an undamped mode (and for a rigid-body mode, `s = 0`), positive for
+/// a damped one (whose `frequency` is then the damped `|Im s| = omega
+/// sqrt(1 - zeta^2)`), negative for a growing one. Real parts below the
+/// eigen-solver's round-off (`1e-9 max|s|`, the tolerance of the stability
+/// verdict) count as 0.
+pub const HEADER: &str =
+    "speed,mode,frequency,dimensionless,growth_rate,field,model,stable,damping_ratio";
+
+/// The damping ratio `-Re(s)/|s|` of `mode` (see [`HEADER`]); `smax` is
+/// the largest `|s|` of its analysis, which sets the round-off level.
+#[must_use]
+pub fn damping_ratio(mode: &kanegen_runtime::frequencies::Mode, smax: f64) -> f64 {
+    let s = mode.eigenvalue;
+    let norm = s.norm();
+    if norm == 0.0 || s.re.abs() <= 1e-9 * smax || !norm.is_finite() {
+        0.0
+    } else {
+        -s.re / norm
+    }
+}
 
 /// One model's sweep.
 pub struct Sweep {
@@ -414,10 +435,15 @@ pub fn write_csv(w: &mut dyn Write, c: &Computed, args: &Request) -> std::io::Re
         let name = model_name(args, m);
         for (speed, a) in c.speeds.iter().zip(&sweep.analyses) {
             let stable = a.stability.is_bounded();
+            let smax = a
+                .modes
+                .iter()
+                .map(|m| m.eigenvalue.norm())
+                .fold(0.0, f64::max);
             for (k, mode) in a.modes.iter().enumerate() {
                 writeln!(
                     w,
-                    "{},{},{},{},{},{},{},{}",
+                    "{},{},{},{},{},{},{},{},{}",
                     num(*speed),
                     k + 1,
                     // In the units of `speed`: rad/s, or dimensionless.
@@ -430,7 +456,8 @@ pub fn write_csv(w: &mut dyn Write, c: &Computed, args: &Request) -> std::io::Re
                     num(mode.growth_rate),
                     mode.dominant_field(),
                     name,
-                    stable
+                    stable,
+                    num(damping_ratio(mode, smax))
                 )?;
             }
         }

@@ -51,8 +51,13 @@ pub struct FrequenciesArgs {
     /// speed; positive compresses the beam (the clamp pushes it).
     #[arg(long, value_name = "A")]
     pub axial_acceleration: Option<f64>,
-    /// Output CSV (standard output when omitted). The Campbell diagram is
-    /// written next to it, with the extensions `.png` and `.svg`.
+    /// Output CSV (standard output when omitted), with the columns
+    /// `speed,mode,frequency,dimensionless,growth_rate,field,model,stable,damping_ratio`;
+    /// `damping_ratio` is `zeta = -Re(s)/|s|` of the mode's eigenvalue `s`
+    /// (0 for an undamped mode, negative for a growing one; with damping,
+    /// `frequency` is the damped one, `omega sqrt(1 - zeta^2)`). The
+    /// Campbell diagram is written next to it, with the extensions `.png`
+    /// and `.svg`.
     #[arg(short, long, value_name = "OUT.csv")]
     pub output: Option<PathBuf>,
     /// Where to write the Campbell diagram (`STEM.png`, `STEM.svg`);
