@@ -481,3 +481,57 @@ fn unwritable_dir_is_an_error_and_leaves_nothing() {
     let listing: Vec<_> = std::fs::read_dir(&base).unwrap().collect();
     assert_eq!(listing.len(), 1, "left behind: {listing:?}");
 }
+
+/// Issue 14 (dissipation): the Kelvin-Voigt beam's damping terms
+/// (`eta EI int phi'' phi'' dx qd`, constant, separated into `eta` and
+/// `EIzz` like the stiffness) reach the C kernels: the compiled C matches the
+/// Rust system of the same scene, and the response decays.
+#[test]
+fn kelvin_voigt_damping_matches_rust() {
+    let text = r#"
+model = "../models/kelvin-voigt.kane"
+[beam]
+length = 10.0
+mass_per_length = 1.2
+ea = 2.8e7
+ei_zz = 1.4e4
+ei_yy = 1.4e4
+[constants]
+eta = 0.01
+[modes]
+axial = 2
+u2 = 3
+u3 = 2
+[motion]
+w1 = { kind = "constant", value = 3.0 }
+[initial]
+tip_u2 = 0.1
+[solve]
+t_end = 4.0
+method = "auto"
+output_every = 0.1
+outputs = ["tip_u1", "tip_u2", "tip_u3"]
+"#;
+    let s = parse(text, "kelvin-voigt.toml");
+    compare(&s, &s, None, "kelvin_voigt", 4.0);
+    let files = c_files(&s, "kg").unwrap();
+    assert!(files.source.contains("eta"), "eta is a constant of the C");
+    // `eta` is separated from the kernels: the same C given eta = 0.05 at
+    // kg_init matches the Rust system assembled with eta = 0.05.
+    if files.tunable {
+        let mut other = s.clone();
+        other.constants.retain(|(n, _)| n != "eta");
+        other.constants.push(("eta".into(), 0.05));
+        let a = assemble_with(&other, Specialize::Scene).unwrap();
+        let all = other.constants();
+        let values: Vec<f64> = a
+            .derived
+            .constants
+            .iter()
+            .map(|n| all.iter().rev().find(|(m, _)| m == n).unwrap().1)
+            .collect();
+        compare(&s, &other, Some(&values), "kelvin_voigt_tuned", 4.0);
+    } else {
+        panic!("the Kelvin-Voigt C should have tunable constants");
+    }
+}
