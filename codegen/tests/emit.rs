@@ -213,3 +213,32 @@ fn unknown_scene_signal_is_an_error() {
         "{text}"
     );
 }
+
+/// Issue 14 (dissipation): the Kelvin-Voigt damping terms reach the
+/// generated Rust kernels: the kernel's documentation lists the damping
+/// term, and the baked velocity matrix depends on `eta`.
+#[test]
+fn kelvin_voigt_damping_is_emitted() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/models/kelvin-voigt.kane"
+    );
+    let gen_with = |eta: f64| {
+        let mut consts = BEAM.to_vec();
+        consts.push(("eta", eta));
+        code(
+            Config::new()
+                .model(path)
+                .modes(&[("s", 0), ("u2", 2), ("u3", 0)])
+                .scene(SceneSpec::at_rest("spin_up").signal("w3", SignalClass::TimeVarying))
+                .constants(&consts)
+                .header_version(false),
+        )
+    };
+    let a = gen_with(0.01);
+    assert!(
+        a.contains("u2 equations: damping (1) * int EIzz eta u2''_i u2''_j * du2/dt"),
+        "{a}"
+    );
+    assert_ne!(a, gen_with(0.02), "the baked damping depends on eta");
+}
