@@ -483,10 +483,7 @@ impl<'a> Checker<'a> {
             self.report.items.push(("strain_energy".into(), t));
         }
         if let Some(e) = &body.dissipation {
-            let dctx = Ctx {
-                rates: true,
-                ..ctx
-            };
+            let dctx = Ctx { rates: true, ..ctx };
             if let Some(t) = self.expect(e, Ty::Scalar, "the dissipation", dctx) {
                 if self.has_rate(e, 0) {
                     self.report.items.push(("dissipation".into(), t));

@@ -65,7 +65,10 @@ fn a_vector_dissipation() {
     let src = kv_with("    dissipation = 1/2 * eta * dt_A(u);");
     let out = rejected(&src);
     assert!(out.contains("the dissipation must be a scalar"), "{out}");
-    assert!(out.contains(&line_col(&src, "1/2 * eta * dt_A(u)")), "{out}");
+    assert!(
+        out.contains(&line_col(&src, "1/2 * eta * dt_A(u)")),
+        "{out}"
+    );
     insta::assert_snapshot!(out);
 }
 
@@ -74,7 +77,10 @@ fn a_dissipation_linear_in_the_rates() {
     let src = kv_with("    dissipation = eta * EIzz * d(dt_A(u2), x, 2);");
     let out = rejected(&src);
     assert!(out.contains("of degree 1"), "{out}");
-    assert!(out.contains(&line_col(&src, "eta * EIzz * d(dt_A(u2)")), "{out}");
+    assert!(
+        out.contains(&line_col(&src, "eta * EIzz * d(dt_A(u2)")),
+        "{out}"
+    );
     insta::assert_snapshot!(out);
 }
 
@@ -118,7 +124,10 @@ fn the_kelvin_voigt_model_has_damping_proportional_to_the_bending_stiffness() {
         let stiffness: Vec<_> = eq
             .terms
             .iter()
-            .filter(|t| t.kind == TermKind::Stiffness && t.coordinate.as_ref().is_some_and(|c| c.field != "s"))
+            .filter(|t| {
+                t.kind == TermKind::Stiffness
+                    && t.coordinate.as_ref().is_some_and(|c| c.field != "s")
+            })
             .collect();
         if eq.field == "s" {
             assert!(damping.is_empty());

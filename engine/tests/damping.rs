@@ -53,7 +53,8 @@ fn frequencies_csv_reports_the_stiffness_proportional_damping_ratios() {
     for line in lines {
         let c: Vec<&str> = line.split(',').collect();
         assert_eq!(c.len(), 9, "{line}");
-        let (field, f, zeta): (&str, f64, f64) = (c[5], c[2].parse().unwrap(), c[8].parse().unwrap());
+        let (field, f, zeta): (&str, f64, f64) =
+            (c[5], c[2].parse().unwrap(), c[8].parse().unwrap());
         let (slot, ei) = match field {
             "u2" => (0, EI),
             "u3" => (1, 2.0 * EI),
@@ -62,7 +63,10 @@ fn frequencies_csv_reports_the_stiffness_proportional_damping_ratios() {
         let w = omega(seen[slot], ei);
         seen[slot] += 1;
         let expected = eta * w / 2.0;
-        assert!((zeta - expected).abs() <= 1e-9 * expected, "{line}: zeta {zeta} vs {expected}");
+        assert!(
+            (zeta - expected).abs() <= 1e-9 * expected,
+            "{line}: zeta {zeta} vs {expected}"
+        );
         let wd = w * (1.0 - expected * expected).sqrt();
         assert!((f - wd).abs() <= 1e-9 * wd, "{line}: {f} vs {wd}");
         assert_eq!(c[7], "true", "{line}");
@@ -125,13 +129,12 @@ fn state_space_of_the_damped_beam() {
     let scene = damped_scene();
     let ss = state_space(&scene, None).unwrap();
     assert_eq!(ss.a.nrows(), 6);
-    let mut poles: Vec<_> = ss
-        .a
-        .complex_eigenvalues()
-        .iter()
-        .copied()
-        .filter(|p| p.im > 0.0)
-        .collect();
+    let mut poles: Vec<_> =
+        ss.a.complex_eigenvalues()
+            .iter()
+            .copied()
+            .filter(|p| p.im > 0.0)
+            .collect();
     poles.sort_by(|a, b| a.im.total_cmp(&b.im));
     assert_eq!(poles.len(), 3);
     for (k, p) in poles.iter().enumerate() {
@@ -154,7 +157,10 @@ fn state_space_of_the_damped_beam() {
         err = err.max((y - v).abs());
         last = v.abs();
     }
-    eprintln!("damped expm(A t) x0 vs simulate: {:.3e} of the peak {peak}", err / peak);
+    eprintln!(
+        "damped expm(A t) x0 vs simulate: {:.3e} of the peak {peak}",
+        err / peak
+    );
     assert!(err / peak < 1e-8, "{:e}", err / peak);
     // It decays: exp(-eta omega_1^2 / 2 * 5 s) = 0.70 of the first mode.
     assert!(last < 0.9 * peak, "{last} vs {peak}");

@@ -172,7 +172,10 @@ fn eigenvalues_at_rest_are_the_stiffness_proportional_ones() {
             let w = omega_with(k, ei);
             let zeta = eta * w / 2.0;
             let z = -m.eigenvalue.re / m.eigenvalue.norm();
-            assert!((z - zeta).abs() <= 1e-9 * zeta, "{field} {k}: zeta {z} vs {zeta}");
+            assert!(
+                (z - zeta).abs() <= 1e-9 * zeta,
+                "{field} {k}: zeta {z} vs {zeta}"
+            );
             let wd = w * (1.0 - zeta * zeta).sqrt();
             assert!(
                 (m.frequency - wd).abs() <= 1e-9 * wd,
