@@ -77,7 +77,10 @@ fn frequencies_of_a_description_with_a_tip_mass_take_constant() {
     let first: f64 = csv
         .lines()
         .find(|l| {
-            l.starts_with("0,1,") && l.ends_with(",true") && l.contains(&format!(",{TIP_MASS},"))
+            // Columns by position of the header (columns are only ever
+            // added at the end): speed, mode, ..., model (6), stable (7).
+            let c: Vec<&str> = l.split(',').collect();
+            l.starts_with("0,1,") && c.get(7) == Some(&"true") && c.get(6) == Some(&TIP_MASS)
         })
         .unwrap_or_else(|| panic!("no first mode at rest for the description:\n{csv}"))
         .split(',')

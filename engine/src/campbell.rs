@@ -52,6 +52,10 @@ pub struct Request {
     /// Further constants of a description (`--constant NAME=VALUE`), or
     /// overrides of the beam's.
     pub constants: Vec<(String, f64)>,
+    /// Modal damping ratios per field (`--damping FIELD=ZETA`), keyed and
+    /// meant as a scene's `[damping]` table: `C = 2 zeta sqrt(K) sqrt(M)` in
+    /// the field's own elastic modes at rest.
+    pub damping: Vec<(String, f64)>,
 }
 
 impl Default for Request {
@@ -69,6 +73,7 @@ impl Default for Request {
             ea: 2.8e7,
             ei: 1.4e4,
             constants: Vec::new(),
+            damping: Vec::new(),
         }
     }
 }
@@ -256,9 +261,43 @@ fn build(system: &DerivedSystem, args: &Request, model: &str) -> Result<SteadyMo
         .zip(&args.modes)
         .map(|(f, n)| (f.name.clone(), *n))
         .collect();
+    let mut damping_ratios = BTreeMap::new();
+    for (key, zeta) in &args.damping {
+        let Some(field) = kanegen::scene_file::field_for_key(system, key) else {
+            let names: Vec<&str> = system.fields.iter().map(|f| f.name.as_str()).collect();
+            return Err(Error::new(format!(
+                "`--damping {key}={zeta}`: model `{model}` has no field `{key}` (its fields: {})",
+                names.join(", ")
+            )));
+        };
+        if !(zeta.is_finite() && (0.0..1.0).contains(zeta)) {
+            return Err(Error::new(format!(
+                "`--damping {key}={zeta}`: a damping ratio must be at least 0 and below 1 (a scene's [damping] takes the same)"
+            )));
+        }
+        let count = system
+            .fields
+            .iter()
+            .zip(&args.modes)
+            .find(|(f, _)| f.name == field.name)
+            .map_or(0, |(_, n)| *n);
+        if count == 0 {
+            return Err(Error::new(format!(
+                "`--damping {key}={zeta}`: field `{}` has no modes (`--modes`), nothing to damp",
+                field.name
+            )));
+        }
+        if damping_ratios.insert(field.name.clone(), *zeta).is_some() {
+            return Err(Error::new(format!(
+                "`--damping {key}={zeta}`: field `{}` is damped twice",
+                field.name
+            )));
+        }
+    }
     let params = Parameters {
         constants,
         mode_counts,
+        damping_ratios,
         ..Parameters::default()
     };
     SteadyModel::new(system, &params).map_err(|e| Error::new(format!("model `{model}`: {e}")))

@@ -266,3 +266,62 @@ fn the_shipped_example_decays_at_zeta_omega() {
         "envelope ratio {measured} vs {want}"
     );
 }
+
+/// `kanegen frequencies --damping u2=0.02` (the library's `Request`): at
+/// rest the u2 field's modes are its own elastic modes, so every one of them
+/// has `damping_ratio` 0.02 exactly (to 1e-9: the companion eigensolver's
+/// accuracy), while the undamped u3 modes keep 0; the damped frequency is
+/// `omega_k sqrt(1 - zeta^2)` against the undamped run's `omega_k`.
+#[test]
+fn frequencies_report_the_scene_style_modal_damping_ratios() {
+    use kanegen_engine::campbell::{Request, compute, damping_ratio};
+    let zeta = 0.02;
+    let request = |damping: Vec<(String, f64)>| Request {
+        model: "hdv".into(),
+        modes: vec![0, 3, 2],
+        speeds: "0:0:1".into(),
+        damping,
+        ..Request::default()
+    };
+    let damped = compute(&request(vec![("u2".into(), zeta)])).unwrap();
+    let plain = compute(&request(Vec::new())).unwrap();
+    let (a, b) = (&damped.sweeps[1].analyses[0], &plain.sweeps[1].analyses[0]);
+    assert_eq!(damped.sweeps[1].label, "HDV");
+    let smax = a
+        .modes
+        .iter()
+        .fold(0.0f64, |m, x| m.max(x.eigenvalue.norm()));
+    let mut seen = 0;
+    for field in ["u2", "u3"] {
+        let got: Vec<_> = a
+            .modes
+            .iter()
+            .filter(|m| m.dominant_field() == field)
+            .collect();
+        let undamped = b.frequencies_of(field);
+        assert_eq!(got.len(), undamped.len());
+        for (m, w) in got.iter().zip(&undamped) {
+            let z = damping_ratio(m, smax);
+            let want = if field == "u2" { zeta } else { 0.0 };
+            assert!((z - want).abs() <= 1e-9, "{field}: zeta {z}, want {want}");
+            let wd = w * (1.0 - want * want).sqrt();
+            assert!(
+                (m.frequency - wd).abs() <= 1e-9 * wd,
+                "{field}: frequency {} vs {wd}",
+                m.frequency
+            );
+            seen += 1;
+        }
+    }
+    assert_eq!(seen, 5);
+
+    // Bad input names the flag and the key.
+    let e = compute(&request(vec![("u9".into(), 0.1)])).err().unwrap();
+    assert!(e.reason.contains("--damping u9=0.1"), "{}", e.reason);
+    let e = compute(&request(vec![("u2".into(), 1.5)])).err().unwrap();
+    assert!(e.reason.contains("below 1"), "{}", e.reason);
+    let e = compute(&request(vec![("axial".into(), 0.1)]))
+        .err()
+        .unwrap();
+    assert!(e.reason.contains("no modes"), "{}", e.reason);
+}

@@ -519,12 +519,7 @@ impl SteadyModel {
     /// matrix that is not symmetric positive definite.
     pub fn new(system: &DerivedSystem, params: &Parameters) -> Result<SteadyModel, FrequencyError> {
         let sys = GenericSystem::new(system, params, Frozen::default())?;
-        SteadyModel::from_parts(
-            sys.coordinate_layout().to_vec(),
-            sys.term_matrices(),
-            sys.signals().to_vec(),
-            params.constants.clone(),
-        )
+        SteadyModel::from_system(&sys, params.constants.clone())
     }
 
     /// The same, from an already assembled generic system (its terms and
@@ -540,14 +535,19 @@ impl SteadyModel {
         SteadyModel::from_parts(
             sys.coordinate_layout().to_vec(),
             sys.term_matrices(),
+            sys.damping_matrix(),
             sys.signals().to_vec(),
             constants,
         )
     }
 
+    /// `damping`: the modal damping of [`Parameters::damping_ratios`] (not a
+    /// term of the derived system, so it is placed here as a constant
+    /// velocity term).
     fn from_parts(
         layout: Vec<CoordinateBlock>,
         terms: &[TermMatrix],
+        damping: &DMatrix<f64>,
         signals: Vec<String>,
         constants: BTreeMap<String, f64>,
     ) -> Result<SteadyModel, FrequencyError> {
@@ -589,6 +589,20 @@ impl SteadyModel {
                 col,
                 matrix: tm.matrix.clone(),
                 motion: tm.motion.clone(),
+            });
+        }
+        if damping.nrows() == n && damping.iter().any(|x| *x != 0.0) {
+            placed.push(PlacedTerm {
+                slot: Slot::Gyroscopic,
+                row: 0,
+                col: 0,
+                matrix: damping.clone(),
+                motion: crate::ir::MotionPoly {
+                    terms: vec![crate::ir::MotionMonomial {
+                        coeff: crate::ir::Rational::new(1, 1),
+                        factors: Vec::new(),
+                    }],
+                },
             });
         }
         let mass = assemble_terms(&placed, n, Slot::Mass, &vec![[0.0; 2]; signals.len()]);

@@ -83,6 +83,12 @@ pub struct FrequenciesArgs {
     /// `m_tip=0.5`, or override one of the beam's.
     #[arg(long = "constant", value_name = "NAME=VALUE", value_parser = crate::parse_constant)]
     pub constants: Vec<(String, f64)>,
+    /// Modal damping ratio of a field (repeatable), e.g. `u2=0.01`, as a
+    /// scene's `[damping]` table gives it: in the field's own elastic modes
+    /// at rest. The `damping_ratio` column shows the coupled, stiffened
+    /// modes' effective ratios.
+    #[arg(long = "damping", value_name = "FIELD=ZETA", value_parser = crate::parse_constant)]
+    pub damping: Vec<(String, f64)>,
 }
 
 impl FrequenciesArgs {
@@ -101,6 +107,7 @@ impl FrequenciesArgs {
             ea: self.ea,
             ei: self.ei,
             constants: self.constants.clone(),
+            damping: self.damping.clone(),
         }
     }
 }
