@@ -79,4 +79,16 @@ fn main() {
             .out_name(&format!("{model}_params"))
             .compile_or_exit();
     }
+    // Modal damping (a scene's [damping]) in a baked kernel, modes (0, 3, 0).
+    Config::new()
+        .model("hdv")
+        .modes3(0, 3, 0)
+        .scene(
+            SceneSpec::at_rest("damped")
+                .initially_nonzero(&["u2"])
+                .damping("u2", 0.02),
+        )
+        .constants(&BEAM)
+        .out_name("hdv_damped")
+        .compile_or_exit();
 }

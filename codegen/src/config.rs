@@ -38,7 +38,10 @@ use crate::emit::{
 };
 use crate::scene::SceneSpec;
 use crate::specialize::{SpecializeError, Specialized, specialize};
-use kanegen_runtime::generic::{GenericError, Parameters, output_matrices, term_matrices};
+use kanegen_runtime::frequencies::Frozen;
+use kanegen_runtime::generic::{
+    GenericError, GenericSystem, Parameters, output_matrices, term_matrices,
+};
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::quadrature::QuadratureOptions;
 use std::collections::BTreeMap;
@@ -121,6 +124,18 @@ pub enum GenerateError {
         scene: String,
         /// Cause (its message is part of this one's).
         cause: GenericError,
+    },
+    /// A scene damps a field (modal damping, [`SceneSpec::damping`]) in a
+    /// kernel with run-time beam properties: the damping matrix
+    /// `2 zeta sqrt(K) sqrt(M)` is not polynomial in them.
+    #[error(
+        "scene `{scene}`: modal damping of `{field}` needs baked beam properties (`.constants(..)` or a scene file's values); kernels with run-time beam properties (`.runtime_constants()`) cannot carry it, since 2 zeta sqrt(K) sqrt(M) is not polynomial in them"
+    )]
+    DampingNeedsBakedConstants {
+        /// Scene.
+        scene: String,
+        /// The damped field.
+        field: String,
     },
     /// Emission failed.
     #[error("scene `{scene}`: {cause}")]
@@ -268,15 +283,11 @@ impl Config {
             let scene = crate::scene_file::Scene::load(path)
                 .map_err(|e| GenerateError::SceneFile(e.to_string()))?;
             let sys = scene.system()?;
-            // The generated kernels have no damping slot yet: refuse rather
-            // than silently drop the scene's damping (`kanegen simulate`,
-            // the exports and the engine's library API apply it).
-            if let Some((key, _)) = scene.damping.iter().find(|(_, z)| *z != 0.0) {
-                return Err(GenerateError::SceneFile(format!(
-                    "{}: `damping.{key}`: build-script kernels do not carry modal damping yet; use the engine (`kanegen_engine::run`, `kanegen simulate`) or `kanegen export c` for a damped scene, or remove the [damping] table",
-                    path.display()
-                )));
-            }
+            // Unknown [damping] keys are located errors here; the resolved
+            // ratios travel in the scene's spec (`Scene::spec`).
+            scene
+                .field_damping(&sys)
+                .map_err(|e| GenerateError::SceneFile(format!("{}: {e}", path.display())))?;
             let modes = scene
                 .field_modes(&sys)
                 .map_err(|e| GenerateError::SceneFile(format!("{}: {e}", path.display())))?;
@@ -509,6 +520,13 @@ impl Config {
         for scene in &scenes {
             let spec = specialize(&sys, scene, &modes)?;
             let type_name = camel_case(&format!("{}_{}", sys.model, scene.name));
+            // A damped field that specialization left out has nothing to damp.
+            let damping_ratios: BTreeMap<String, f64> = scene
+                .damping
+                .iter()
+                .filter(|(f, z)| **z != 0.0 && spec.system.fields.iter().any(|g| &g.name == *f))
+                .map(|(f, z)| (f.clone(), *z))
+                .collect();
             let emitted = match &constants {
                 Some(c) => {
                     let params = Parameters {
@@ -521,6 +539,7 @@ impl Config {
                             .zip(spec.modes.iter().copied())
                             .collect(),
                         quadrature: self.quadrature,
+                        damping_ratios,
                         ..Parameters::default()
                     };
                     let err = |cause| GenerateError::Assemble {
@@ -529,14 +548,32 @@ impl Config {
                     };
                     let terms = term_matrices(&spec.system, &params).map_err(err)?;
                     let outputs = output_matrices(&spec.system, &params).map_err(err)?;
+                    // The modal damping matrix, from the kept fields' mass
+                    // and elastic stiffness (the runtime's own assembly, so
+                    // kernel and engine agree).
+                    let damping = if params.damping_ratios.is_empty() {
+                        None
+                    } else {
+                        let at_rest = Frozen(vec![[0.0; 2]; spec.system.signals.len()]);
+                        let sys =
+                            GenericSystem::new(&spec.system, &params, at_rest).map_err(err)?;
+                        Some(sys.damping_matrix().clone())
+                    };
                     let opts = EmitOptions {
                         type_name,
                         baked: Some(BakedValues {
                             terms: &terms,
                             outputs: &outputs,
+                            damping: damping.as_ref(),
                         }),
                     };
                     emit_kernel(&spec, &opts)
+                }
+                None if !damping_ratios.is_empty() => {
+                    return Err(GenerateError::DampingNeedsBakedConstants {
+                        scene: scene.name.clone(),
+                        field: damping_ratios.keys().next().cloned().unwrap_or_default(),
+                    });
                 }
                 None => emit_kernel(
                     &spec,
@@ -744,7 +781,7 @@ mod tests {
     }
 
     #[test]
-    fn a_damped_scene_file_is_refused_not_silently_undamped() {
+    fn a_damped_scene_file_gives_a_damped_kernel_and_needs_baked_constants() {
         let dir =
             std::env::temp_dir().join(format!("kanegen-config-damped-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -754,14 +791,28 @@ mod tests {
             "/../examples/scenes/damped-free-decay.toml"
         );
         std::fs::copy(scene, &p).unwrap();
+        // Baked (the scene's values): the constant group carries the damping
+        // (tests/tests/damping.rs checks the numbers against the runtime).
+        let g = Config::new()
+            .scene_file(&p)
+            .out_dir(&dir)
+            .generate()
+            .unwrap();
+        let code: String = g.files.iter().map(|(_, c)| c.as_str()).collect();
+        assert!(
+            code.contains("modal damping of `u2` (zeta = 0.02)"),
+            "{code}"
+        );
+        // Run-time beam properties cannot carry it: refused, naming it.
         let e = Config::new()
             .scene_file(&p)
+            .runtime_constants()
             .out_dir(&dir)
             .generate()
             .unwrap_err();
         assert!(
             e.to_string()
-                .contains("`damping.u2`: build-script kernels do not carry modal damping yet"),
+                .contains("modal damping of `u2` needs baked beam properties"),
             "{e}"
         );
         let _ = std::fs::remove_dir_all(dir);

@@ -112,6 +112,11 @@ pub struct BakedValues<'a> {
     /// Every output term's matrix, from
     /// [`kanegen_runtime::generic::output_matrices`].
     pub outputs: &'a [OutputMatrix],
+    /// The modal damping matrix of the scene's `[damping]` (n x n over the
+    /// kept coordinates, from
+    /// [`kanegen_runtime::generic::GenericSystem::damping_matrix`]), added
+    /// to the constant group's velocity matrix; `None`: undamped.
+    pub damping: Option<&'a kanegen_runtime::nalgebra::DMatrix<f64>>,
 }
 
 /// Options of [`emit_kernel`].
@@ -214,6 +219,9 @@ struct Plan<'s> {
     signal_vars: Vec<[String; 2]>,
     baked: Option<BakedValues<'s>>,
     mass_values: Vec<f64>,
+    /// Fields with modal damping (their diagonal blocks of the constant
+    /// group's velocity matrix are nonzero without a term of their own).
+    damped_fields: Vec<usize>,
     type_name: String,
 }
 
@@ -305,6 +313,7 @@ impl<'s> Plan<'s> {
             signal_vars,
             baked: opts.baked,
             mass_values: Vec::new(),
+            damped_fields: Vec::new(),
             type_name: opts.type_name.clone(),
         };
         let mut polys = 0;
@@ -418,6 +427,42 @@ impl<'s> Plan<'s> {
                     g.parts.insert(*slot, parts);
                 }
             }
+        }
+        if let Some(c) = b.damping.filter(|c| c.iter().any(|x| *x != 0.0)) {
+            let n = self.n;
+            if c.shape() != (n, n) || c.iter().any(|x| !x.is_finite()) {
+                return Err(EmitError::KernelValue {
+                    model: self.model().into(),
+                    what: "the modal damping matrix".into(),
+                    message: format!("expected {n} x {n} finite entries, got {:?}", c.shape()),
+                });
+            }
+            let Some(g) = groups.iter_mut().find(|g| g.is_const()) else {
+                return Err(EmitError::KernelValue {
+                    model: self.model().into(),
+                    what: "the modal damping matrix".into(),
+                    message: "no constant motion group to carry it".into(),
+                });
+            };
+            let parts = g.parts.entry(Slot::G).or_default();
+            let values = match parts.iter_mut().find(|(p, _)| p.is_empty()) {
+                Some((_, v)) => v,
+                None => {
+                    parts.push((Vec::new(), vec![0.0; n * n]));
+                    &mut parts.last_mut().expect("just pushed").1
+                }
+            };
+            for i in 0..n {
+                for j in 0..n {
+                    values[i * n + j] += c[(i, j)];
+                }
+            }
+            self.damped_fields = (0..self.counts.len())
+                .filter(|&f| {
+                    let (o, k) = (self.offsets[f], self.counts[f]);
+                    k > 0 && c.view((o, o), (k, k)).iter().any(|x| *x != 0.0)
+                })
+                .collect();
         }
         self.groups = groups;
         Ok(())
@@ -635,6 +680,13 @@ impl<'s> Plan<'s> {
                     blocks.insert((a, b));
                 }
             }
+            if slot == Slot::G && g.is_const() {
+                for &f in &self.damped_fields {
+                    for a in (0..nf).filter(|a| comps[*a] == comps[f]) {
+                        blocks.insert((a, f));
+                    }
+                }
+            }
             let nnz: usize = blocks
                 .iter()
                 .map(|(a, b)| self.counts[*a] * self.counts[*b])
@@ -782,8 +834,11 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
                 Slot::G => "velocity coupling `G`",
                 Slot::F => "forcing `F`",
             };
-            let terms: Vec<String> = g.slots[&slot]
-                .iter()
+            let mut terms: Vec<String> = g
+                .slots
+                .get(&slot)
+                .into_iter()
+                .flatten()
                 .map(|c| {
                     let p = if c.params.is_empty() {
                         String::new()
@@ -793,6 +848,15 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
                     format!("- `{}`{p}", c.what)
                 })
                 .collect();
+            if slot == Slot::G && g.is_const() {
+                for &f in &plan.damped_fields {
+                    let name = &plan.spec.system.fields[f].name;
+                    let zeta = plan.spec.scene.damping.get(name).copied().unwrap_or(0.0);
+                    terms.push(format!(
+                        "- modal damping of `{name}` (zeta = {zeta}): `2 zeta sqrt(K) sqrt(M)` in the field's own elastic modes"
+                    ));
+                }
+            }
             let text = format!(
                 "Part of the {what} multiplied by `{}`, from:\n{}",
                 group_label(g),

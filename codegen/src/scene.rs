@@ -106,6 +106,12 @@ pub struct SceneSpec {
     pub outputs: Vec<String>,
     /// Fields whose initial state (coordinates or speeds) may be nonzero.
     pub initially_nonzero: Vec<String>,
+    /// Modal damping ratio per field name (a scene file's `[damping]`):
+    /// `C = 2 zeta sqrt(K) sqrt(M)` in the field's own elastic modes
+    /// ([`kanegen_runtime::generic::damping_matrix`]). Baked kernels carry
+    /// it in their constant velocity matrix; kernels with run-time beam
+    /// properties refuse it (the matrix is not polynomial in them).
+    pub damping: BTreeMap<String, f64>,
 }
 
 impl SceneSpec {
@@ -119,6 +125,7 @@ impl SceneSpec {
             signals: BTreeMap::new(),
             outputs: Vec::new(),
             initially_nonzero: vec!["*".into()],
+            damping: BTreeMap::new(),
         }
     }
 
@@ -133,6 +140,7 @@ impl SceneSpec {
             signals: BTreeMap::new(),
             outputs: Vec::new(),
             initially_nonzero: Vec::new(),
+            damping: BTreeMap::new(),
         }
     }
 
@@ -187,6 +195,14 @@ impl SceneSpec {
     #[must_use]
     pub fn initially_nonzero(mut self, fields: &[&str]) -> SceneSpec {
         self.initially_nonzero = fields.iter().map(|s| (*s).to_string()).collect();
+        self
+    }
+
+    /// Damp field `name` with modal damping ratio `zeta` (see
+    /// [`SceneSpec::damping`]).
+    #[must_use]
+    pub fn damping(mut self, name: &str, zeta: f64) -> SceneSpec {
+        self.damping.insert(name.to_string(), zeta);
         self
     }
 

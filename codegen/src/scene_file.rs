@@ -595,6 +595,11 @@ impl Scene {
             spec = spec.signal(name, class);
         }
         spec.outputs.clone_from(&self.solve.outputs);
+        // Unknown keys are reported where the ratios are used
+        // (`field_damping`'s callers); here only the resolved ones travel.
+        if let Ok(damping) = self.field_damping(system) {
+            spec.damping = damping.into_iter().collect();
+        }
         for (output, value) in &self.initial.values {
             if *value != 0.0
                 && let Ok(field) = linear_field_of(system, output)

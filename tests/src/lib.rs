@@ -23,6 +23,12 @@ pub mod hdv_runtime {
     kanegen_runtime::include_kernels!("hdv_runtime");
 }
 
+/// An HDV kernel with modal damping `u2 = 0.02` (a scene's `[damping]`),
+/// modes (0, 3, 0), beam baked.
+pub mod hdv_damped {
+    kanegen_runtime::include_kernels!("hdv_damped");
+}
+
 /// CL kernels with run-time constant signals, modes (2, 2, 2).
 pub mod cl_params {
     kanegen_runtime::include_kernels!("cl_params");
