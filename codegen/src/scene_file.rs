@@ -497,6 +497,15 @@ impl Scene {
         c
     }
 
+    /// The value of one constant of [`Scene::constants`], by name.
+    #[must_use]
+    pub fn constant(&self, name: &str) -> Option<f64> {
+        self.constants()
+            .into_iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v)
+    }
+
     /// Set (or override) constants of the model, as `--constant NAME=VALUE`
     /// does.
     pub fn set_constants(&mut self, overrides: &[(String, f64)]) {

@@ -411,11 +411,19 @@ pub struct Assembled {
     pub time_invariant: bool,
     /// Mode counts by field name (the kept fields, after specialization).
     pub modes: Vec<(String, usize)>,
-    /// What specialization left out, and why (empty without it).
-    pub dropped: Vec<kanegen::specialize::Dropped>,
+    /// The generator's specialization of the scene (`None` for
+    /// [`Specialize::Off`]): what was left out and why, the signal classes,
+    /// the scene spec; what the exporters emit from.
+    pub specialized: Option<kanegen::specialize::Specialized>,
 }
 
 impl Assembled {
+    /// What specialization left out, and why (empty without it).
+    #[must_use]
+    pub fn dropped(&self) -> &[kanegen::specialize::Dropped] {
+        self.specialized.as_ref().map_or(&[], |sp| &sp.dropped)
+    }
+
     /// The offset in `q` of the first mode of a field, if it has modes.
     #[must_use]
     pub fn first_mode(&self, field: &str) -> Option<usize> {
@@ -496,8 +504,8 @@ pub fn assemble_with(scene: &Scene, how: Specialize) -> Result<Assembled, Error>
         .map_err(|e| Error::new(at(&e)))?;
     let motion = motion(scene, &system)?;
     let mut time_invariant = motion.is_time_invariant();
-    let (system, modes, dropped) = match how {
-        Specialize::Off => (system, modes, Vec::new()),
+    let (system, modes, specialized) = match how {
+        Specialize::Off => (system, modes, None),
         Specialize::Scene | Specialize::SceneAllOutputs => {
             let mut spec = scene.spec(&system);
             if how == Specialize::SceneAllOutputs {
@@ -513,7 +521,7 @@ pub fn assemble_with(scene: &Scene, how: Specialize) -> Result<Assembled, Error>
                 .map(|f| f.name.clone())
                 .zip(sp.modes.iter().copied())
                 .collect();
-            (Arc::new(sp.system), kept, sp.dropped)
+            (Arc::new(sp.system.clone()), kept, Some(sp))
         }
     };
     // A damped field that specialization left out has nothing to damp.
@@ -535,7 +543,7 @@ pub fn assemble_with(scene: &Scene, how: Specialize) -> Result<Assembled, Error>
         system: sys,
         time_invariant,
         modes,
-        dropped,
+        specialized,
     })
 }
 

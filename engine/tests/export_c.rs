@@ -173,14 +173,12 @@ fn compare_with_inputs(
     let ns = 2 * sys.coordinate_count();
     let values: Vec<f64> = match constants {
         Some(c) => c.to_vec(),
-        None => {
-            let all = scene.constants();
-            a.derived
-                .constants
-                .iter()
-                .map(|n| all.iter().rev().find(|(m, _)| m == n).unwrap().1)
-                .collect()
-        }
+        None => a
+            .derived
+            .constants
+            .iter()
+            .map(|n| scene.constant(n).unwrap())
+            .collect(),
     };
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
     let mut input = values
@@ -247,13 +245,12 @@ fn compare_with_inputs(
                     },
                 );
             }
-            let all = reference.constants();
             let params = Parameters {
                 constants: a
                     .derived
                     .constants
                     .iter()
-                    .map(|n| (n.clone(), all.iter().rev().find(|(m, _)| m == n).unwrap().1))
+                    .map(|n| (n.clone(), reference.constant(n).unwrap()))
                     .collect(),
                 mode_counts: a.modes.iter().cloned().collect(),
                 ..Parameters::default()
@@ -413,12 +410,11 @@ fn constants_are_tunable() {
     other.beam.ei_zz = 9.0e3;
     other.beam.ei_yy = 2.0e4;
     let a = assemble_with(&other, Specialize::Scene).unwrap();
-    let all = other.constants();
     let values: Vec<f64> = a
         .derived
         .constants
         .iter()
-        .map(|n| all.iter().rev().find(|(m, _)| m == n).unwrap().1)
+        .map(|n| other.constant(n).unwrap())
         .collect();
     assert_ne!(values[0], 10.0);
     compare(&s, &other, Some(&values), "tuned", 30.0);
@@ -517,12 +513,11 @@ fn modal_damping_matches_rust_and_follows_the_constants() {
     other.beam.ei_yy = 2.0e4;
     let a = assemble_with(&other, Specialize::Scene).unwrap();
     assert!(a.system.damping_matrix().amax() > 0.0);
-    let all = other.constants();
     let values: Vec<f64> = a
         .derived
         .constants
         .iter()
-        .map(|n| all.iter().rev().find(|(m, _)| m == n).unwrap().1)
+        .map(|n| other.constant(n).unwrap())
         .collect();
     compare(&s, &other, Some(&values), "hdv_damped_tuned", 1.0);
 }
@@ -568,12 +563,11 @@ outputs = ["tip_u1", "tip_u2", "tip_u3"]
         other.constants.retain(|(n, _)| n != "eta");
         other.constants.push(("eta".into(), 0.05));
         let a = assemble_with(&other, Specialize::Scene).unwrap();
-        let all = other.constants();
         let values: Vec<f64> = a
             .derived
             .constants
             .iter()
-            .map(|n| all.iter().rev().find(|(m, _)| m == n).unwrap().1)
+            .map(|n| other.constant(n).unwrap())
             .collect();
         compare(&s, &other, Some(&values), "kelvin_voigt_tuned", 4.0);
     } else {

@@ -55,8 +55,8 @@ fn specialization_drops_and_finds_time_invariance() {
     let full = assemble_with(&scene, Specialize::Off).unwrap();
     let spec = assemble_with(&scene, Specialize::Scene).unwrap();
     assert!(!full.time_invariant);
-    assert!(spec.time_invariant, "dropped: {:?}", spec.dropped);
-    assert!(!spec.dropped.is_empty());
+    assert!(spec.time_invariant, "dropped: {:?}", spec.dropped());
+    assert!(!spec.dropped().is_empty());
     let lateral = SEEDS.iter().find(|s| s.id.contains("lateral")).unwrap();
     let mut scene = Scene::parse(lateral.text, &lateral.path(), Path::new(".")).unwrap();
     // Lateral motion does not load the beam axially: its axial modes drop.

@@ -62,36 +62,25 @@ pub fn c_files(scene: &Scene, prefix: &str) -> Result<CFiles, Error> {
     check_prefix(prefix).map_err(|e| Error::new(format!("export c: {e}")))?;
     let at = |what: &str| format!("{}: {what}", scene.file);
     let a = assemble_with(scene, Specialize::Scene)?;
-    // The same specialization `assemble_with` ran, kept whole (the emitter
-    // needs the signal classes and the scene spec too).
+    // The emitter needs the whole specialization (signal classes, scene spec).
+    let spec = a
+        .specialized
+        .as_ref()
+        .ok_or_else(|| Error::new("internal error: export c: the scene was not specialized"))?;
     let system = scene
         .system()
         .map_err(|e| Error::new(format!("model `{}`: {e}", scene.model)))?;
-    let modes = scene.field_modes(&system).map_err(|e| Error::new(at(&e)))?;
-    let spec = kanegen::specialize::specialize(&system, &scene.spec(&system), &modes)
-        .map_err(|e| Error::new(at(&e.to_string())))?;
-    if spec.system != *a.derived {
-        return Err(Error::new(
-            "internal error: export c: the specialization differs from the assembled system's",
-        ));
-    }
-    let values: Vec<(String, f64)> = scene.constants();
     let constant_values: Vec<f64> = spec
         .system
         .constants
         .iter()
         .map(|c| {
-            values
-                .iter()
-                .rev()
-                .find(|(n, _)| n == c)
-                .map(|(_, v)| *v)
-                .ok_or_else(|| {
-                    Error::new(at(&format!(
-                        "model `{}` needs the constant `{c}`",
-                        scene.model
-                    )))
-                })
+            scene.constant(c).ok_or_else(|| {
+                Error::new(at(&format!(
+                    "model `{}` needs the constant `{c}`",
+                    scene.model
+                )))
+            })
         })
         .collect::<Result<_, _>>()?;
     let params = Parameters {
@@ -184,7 +173,7 @@ pub fn c_files(scene: &Scene, prefix: &str) -> Result<CFiles, Error> {
     let x0 = initial_state(scene, &a, &mut buf)?;
     let x0: Vec<f64> = x0.iter().copied().collect();
     let out = emit_c(&CExport {
-        spec: &spec,
+        spec,
         prefix,
         scene_file: &scene.file,
         constant_values: &constant_values,

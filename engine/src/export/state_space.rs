@@ -127,7 +127,13 @@ pub fn state_space(scene: &Scene, at: Option<f64>) -> Result<StateSpace, Error> 
     let signals = &derived.signals;
     let inputs = input_signals(scene, signals);
     let input_of = |s: u8| inputs.iter().position(|(k, _)| *k == usize::from(s));
-    let classes = scene.spec(derived).classes(signals);
+    let classes = &asm
+        .specialized
+        .as_ref()
+        .ok_or_else(|| {
+            Error::new("internal error: export state-space: the scene was not specialized")
+        })?
+        .signal_classes;
     let t = at.unwrap_or(0.0);
     sys.motion()
         .covers(t, t)
@@ -153,7 +159,7 @@ pub fn state_space(scene: &Scene, at: Option<f64>) -> Result<StateSpace, Error> 
         let term = &derived.equations[tm.equation].terms[tm.term];
         let what = || render_term(&tm.row_field, term, signals);
         for m in &tm.motion.terms {
-            let folded = fold_monomial(m, &classes);
+            let folded = fold_monomial(m, classes);
             if folded.coeff == 0.0 {
                 continue;
             }
