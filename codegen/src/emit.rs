@@ -1820,6 +1820,8 @@ fn integrand(i: &Integrand) -> TokenStream {
         let idx = match m.index {
             Index::I => quote!(::kanegen_runtime::ir::Index::I),
             Index::J => quote!(::kanegen_runtime::ir::Index::J),
+            Index::K => quote!(::kanegen_runtime::ir::Index::K),
+            Index::L => quote!(::kanegen_runtime::ir::Index::L),
         };
         let d = m.derivative;
         quote!(::kanegen_runtime::ir::ModeFactor { field: #f, index: #idx, derivative: #d })
@@ -1876,9 +1878,10 @@ fn term(t: &Term) -> TokenStream {
             quote!(::core::option::Option::Some(#c))
         }
     };
+    let products = t.products.iter().map(coord);
     let m = motion(&t.motion);
     let k = kernel(&t.kernel);
-    quote!(::kanegen_runtime::ir::Term { kind: ::kanegen_runtime::ir::TermKind::#kind, coordinate: #c, motion: #m, kernel: #k })
+    quote!(::kanegen_runtime::ir::Term { kind: ::kanegen_runtime::ir::TermKind::#kind, coordinate: #c, products: vec![#(#products),*], motion: #m, kernel: #k })
 }
 
 fn ir_tokens(sys: &DerivedSystem) -> TokenStream {
@@ -1895,6 +1898,7 @@ fn ir_tokens(sys: &DerivedSystem) -> TokenStream {
         quote!(::kanegen_runtime::ir::FieldInfo { name: #n, family: #fam, count: #cnt, direction: #dir, max_derivative: #md })
     });
     let upper = weight(&sys.domain_upper);
+    let order = sys.order;
     let eqs = sys.equations.iter().map(|e: &EquationFamily| {
         let f = s(&e.field);
         let ts = e.terms.iter().map(term);
@@ -1918,6 +1922,7 @@ fn ir_tokens(sys: &DerivedSystem) -> TokenStream {
             domain_upper: #upper,
             equations: vec![#(#eqs),*],
             outputs: vec![#(#outs),*],
+            order: #order,
         }
     }
 }

@@ -369,6 +369,7 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
         terms.push(Term {
             kind,
             coordinate: coord,
+            products: Vec::new(),
             motion,
             kernel,
         });
@@ -528,5 +529,6 @@ pub fn linearize(k: &Kinematics) -> Result<DerivedSystem, String> {
         domain_upper: upper,
         equations,
         outputs,
+        order: 1,
     })
 }

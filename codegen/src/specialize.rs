@@ -19,8 +19,8 @@
 
 use crate::scene::{SceneSpec, SignalClass, ValueKind};
 use kanegen_runtime::ir::{
-    DerivedSystem, Domain, Index, Integrand, Kernel, MotionMonomial, MotionPoly, Output, SignalRef,
-    Term, WeightPoly,
+    DerivedSystem, Domain, Integrand, Kernel, MotionMonomial, MotionPoly, Output, SignalRef, Term,
+    WeightPoly,
 };
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
@@ -334,10 +334,7 @@ fn render_integrand(ig: &Integrand) -> String {
         parts.push(w);
     }
     for m in &ig.modes {
-        let idx = match m.index {
-            Index::I => "i",
-            Index::J => "j",
-        };
+        let idx = m.index.name();
         parts.push(format!(
             "{}{}_{idx}",
             m.field,
@@ -756,6 +753,7 @@ pub fn specialize(
             domain_upper: system.domain_upper.clone(),
             equations,
             outputs,
+            order: system.order,
         },
         modes,
         scene: scene.clone(),
@@ -837,6 +835,7 @@ pub(crate) mod tests {
                 field: f.into(),
                 order: o,
             }),
+            products: Vec::new(),
             motion,
             kernel,
         }
@@ -1019,6 +1018,7 @@ pub(crate) mod tests {
                 },
             ],
             outputs: vec![tip("u1"), tip("u2")],
+            order: 1,
         }
     }
 

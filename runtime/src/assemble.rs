@@ -423,6 +423,8 @@ fn validate(
         let axis = match m.index {
             Index::I => axes.row,
             Index::J => axes.col,
+            // Tensor kernels of terms with products are not evaluated here.
+            Index::K | Index::L => None,
         };
         match axis {
             Some((f, _)) if f == m.field => {}
@@ -484,6 +486,8 @@ fn local(
         let (ni, nj) = match m.index {
             Index::I => (axes.row.map_or(1, |r| r.1), 1),
             Index::J => (1, axes.col.map_or(1, |c| c.1)),
+            // Refused by `validate`.
+            Index::K | Index::L => (1, 1),
         };
         tab = tab.mul(ni, nj, &table);
     }

@@ -31,6 +31,34 @@
 //!
 //! The JSON form of [`DerivedSystem`] (serde, field names as below) is the
 //! documented machine-readable schema of `kanegen audit --format json`.
+//!
+//! # Products of state variables (higher order, free rigid speeds)
+//!
+//! A linear (order-1) model's terms multiply at most one coordinate vector.
+//! Two extensions put *products of state variables* into a term, and they
+//! share one representation:
+//!
+//! - **Higher-order models** ([`DerivedSystem::order`] `K > 1`) keep terms of
+//!   total degree up to `K` in the elastic coordinates and their rates. A term
+//!   of degree `d` carries its first coordinate in [`Term::coordinate`]
+//!   (index `J`) and the other `d - 1` in [`Term::products`] (indices `K`,
+//!   `L`, in order): `motion * sum_{j,k,l} kernel[i,j,k,l] * c_j * p_k * p_l`.
+//!   The factors are in canonical order, highest time derivative first, so
+//!   the [`TermKind`] still names what the term multiplies (a `Mass` term
+//!   with products is an inertia nonlinearity `q_k q_l qdd_j`, a `Stiffness`
+//!   term with products a geometric one `q_j q_k q_l`); a kernel is a
+//!   spatial integral of a product of up to four mode functions (and nested
+//!   integrals), evaluated as a tensor.
+//! - **Free rigid speeds** (a hub's spin driven by a torque) are signals of
+//!   [`DerivedSystem::signals`] whose values are states rather than
+//!   prescribed functions of time. Their monomials in a [`MotionPoly`] are
+//!   then products of state variables too (`w3^2 q_j`, `dw3 q_j`), and the
+//!   run-time lowers both kinds of factor, coordinates and free signals,
+//!   into one list of state factors per term; a rate of a free signal is an
+//!   acceleration and goes, like `qdd`, to the (state-dependent) mass matrix.
+//!
+//! Everything of an order-1 model without free speeds serializes exactly as
+//! before (the new fields are omitted when empty or 1).
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -122,6 +150,21 @@ pub struct DerivedSystem {
     /// Physical outputs (tip displacements), as polynomials of degree at most
     /// two in the coordinates.
     pub outputs: Vec<Output>,
+    /// The highest total degree in the elastic coordinates (and their rates)
+    /// that the equations keep: 1 is the linearized model. Omitted from the
+    /// JSON form when 1.
+    #[serde(default = "order_one", skip_serializing_if = "is_order_one")]
+    pub order: u8,
+}
+
+fn order_one() -> u8 {
+    1
+}
+
+// serde's `skip_serializing_if` passes a reference.
+#[allow(clippy::trivially_copy_pass_by_ref)]
+fn is_order_one(order: &u8) -> bool {
+    *order == 1
 }
 
 /// A deformation field expanded in a mode family.
@@ -201,10 +244,30 @@ pub struct Term {
     /// The coordinates it multiplies (summed over their index `j`); `None`
     /// for forcing.
     pub coordinate: Option<CoordRef>,
+    /// Further coordinate factors of a term of degree 2 or more (index `K`
+    /// for the first, `L` for the second; see the module docs): empty in a
+    /// linear model, and then omitted from the JSON form. Never without a
+    /// `coordinate`, and never of a higher time derivative than it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub products: Vec<CoordRef>,
     /// The motion factor: a polynomial in the prescribed signals.
     pub motion: MotionPoly,
     /// The spatial kernel, evaluated for row `i` (and column `j`).
     pub kernel: Kernel,
+}
+
+impl Term {
+    /// The coordinate factors in order (index `J`, then `K`, `L`): none for
+    /// forcing.
+    pub fn factors(&self) -> impl Iterator<Item = &CoordRef> {
+        self.coordinate.iter().chain(&self.products)
+    }
+
+    /// Total degree in the coordinates (0 for forcing, 1 for a linear term).
+    #[must_use]
+    pub fn degree(&self) -> usize {
+        self.factors().count()
+    }
 }
 
 /// A prescribed motion signal or one of its time derivatives.
@@ -309,6 +372,31 @@ pub enum Index {
     I,
     /// The coordinate (column) index.
     J,
+    /// The index of a term's first further coordinate ([`Term::products`]).
+    K,
+    /// The index of a term's second further coordinate.
+    L,
+}
+
+impl Index {
+    /// The index of the `n`-th coordinate factor of a term (0 is
+    /// [`Term::coordinate`], 1 and 2 the [`Term::products`]), if the table
+    /// has one.
+    #[must_use]
+    pub fn of_factor(n: usize) -> Option<Index> {
+        [Index::J, Index::K, Index::L].get(n).copied()
+    }
+
+    /// The index's letter in audits and generated code.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Index::I => "i",
+            Index::J => "j",
+            Index::K => "k",
+            Index::L => "l",
+        }
+    }
 }
 
 /// `d^derivative phi_{field, index} / dx^derivative`, at the integration variable.

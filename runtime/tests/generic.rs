@@ -94,18 +94,21 @@ fn beam() -> DerivedSystem {
         Term {
             kind: TermKind::Mass,
             coordinate: coord("u2", 2),
+            products: Vec::new(),
             motion: one(),
             kernel: integral(rho(), &[("u2", I, 0), ("u2", J, 0)]),
         },
         Term {
             kind: TermKind::Gyroscopic,
             coordinate: coord("u2", 1),
+            products: Vec::new(),
             motion: signal_poly(Rational::ONE, &[(0, 0, 1)]),
             kernel: integral(rho(), &[("u2", I, 0), ("u2", J, 0)]),
         },
         Term {
             kind: TermKind::Stiffness,
             coordinate: coord("u2", 0),
+            products: Vec::new(),
             motion: one(),
             kernel: integral(
                 poly(vec![mono(Rational::ONE, 0, &[("EI", 1)])]),
@@ -115,18 +118,21 @@ fn beam() -> DerivedSystem {
         Term {
             kind: TermKind::StiffnessCorrection,
             coordinate: coord("u2", 0),
+            products: Vec::new(),
             motion: signal_poly(Rational::new(-1, 1), &[(2, 0, 2)]),
             kernel: integral(rho(), &[("u2", I, 0), ("u2", J, 0)]),
         },
         Term {
             kind: TermKind::StiffnessCorrection,
             coordinate: coord("s", 0),
+            products: Vec::new(),
             motion: signal_poly(Rational::ONE, &[(2, 1, 1)]),
             kernel: integral(rho(), &[("u2", I, 0), ("s", J, 0)]),
         },
         Term {
             kind: TermKind::Forcing,
             coordinate: None,
+            products: Vec::new(),
             motion: signal_poly(Rational::new(-1, 1), &[(2, 1, 1)]),
             kernel: integral(
                 poly(vec![mono(Rational::ONE, 1, &[("rho", 1)])]),
@@ -138,12 +144,14 @@ fn beam() -> DerivedSystem {
         Term {
             kind: TermKind::Mass,
             coordinate: coord("s", 2),
+            products: Vec::new(),
             motion: one(),
             kernel: integral(rho(), &[("s", I, 0), ("s", J, 0)]),
         },
         Term {
             kind: TermKind::Stiffness,
             coordinate: coord("s", 0),
+            products: Vec::new(),
             motion: one(),
             kernel: integral(
                 poly(vec![mono(Rational::ONE, 0, &[("EA", 1)])]),
@@ -210,6 +218,7 @@ fn beam() -> DerivedSystem {
             },
         ],
         outputs: vec![shortening, tip("u2")],
+        order: 1,
     }
 }
 

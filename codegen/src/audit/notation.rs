@@ -378,10 +378,7 @@ pub fn weight(names: &Names, w: &WeightPoly, var: &str, style: Style) -> String 
 }
 
 fn index_name(i: Index) -> &'static str {
-    match i {
-        Index::I => "i",
-        Index::J => "j",
-    }
+    i.name()
 }
 
 fn integrand(names: &Names, it: &Integrand, depth: u8, style: Style) -> String {
