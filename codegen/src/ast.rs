@@ -117,6 +117,29 @@ pub struct Model {
     pub constants: Vec<Name>,
     /// The continuum body.
     pub body: Body,
+    /// `accurate_to order K;`: the highest order of the equations that the
+    /// description's kinematics and strain energy are accurate enough for
+    /// (they must be exact to degree `K + 1` in the deformation). `None`
+    /// means 1, the linearized equations.
+    pub accuracy: Option<Accuracy>,
+}
+
+/// `accurate_to order 3;` (see [`Model::accuracy`]).
+#[derive(Clone, Debug)]
+pub struct Accuracy {
+    /// The declared order.
+    pub order: u8,
+    /// Where it is declared (the whole item).
+    pub span: Span,
+}
+
+impl Model {
+    /// The order the description declares itself accurate to (1 without an
+    /// `accurate_to` item).
+    #[must_use]
+    pub fn accurate_order(&self) -> u8 {
+        self.accuracy.as_ref().map_or(1, |a| a.order)
+    }
 }
 
 /// ```text

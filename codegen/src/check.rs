@@ -140,6 +140,44 @@ pub fn check(
     }
 }
 
+/// Whether the description is accurate enough for equations of `order`:
+/// its `accurate_to order K` item (1 without one) must be at least `order`.
+///
+/// What is decidable: only the declaration. Whether the kinematics and the
+/// strain energy *are* the right series to degree `order + 1` is not, in
+/// general: the description is the model, and a polynomial written in it
+/// cannot be told apart from a truncated series (an inextensibility test,
+/// say, would refuse classical linear kinematics, whose axial coordinate is
+/// a displacement, not a stretch, and which is exact for what it assumes).
+/// So the modeller states the order, and a higher order asked of the
+/// description is an error here rather than silently wrong equations.
+///
+/// # Errors
+/// A diagnostic at the `accurate_to` item (or at the model name when there
+/// is none) saying what is declared and what was asked.
+pub fn check_order(model: &Model, order: u8) -> Result<(), Diagnostic> {
+    let declared = model.accurate_order();
+    if order <= declared {
+        return Ok(());
+    }
+    let asked = format!(
+        "order {order} asked of model `{}`, whose description is accurate to order {declared} only",
+        model.name.text
+    );
+    let help = format!(
+        "equations of order {order} need the kinematics and the strain energy exact to degree {}          in the deformation; make them so and declare it with `accurate_to order {order};`,          or ask for order {declared}",
+        u32::from(order) + 1
+    );
+    Err(match &model.accuracy {
+        Some(a) => Diagnostic::new(asked, a.span)
+            .with_label(format!("declared accurate to order {declared} here"))
+            .with_help(help),
+        None => Diagnostic::new(asked, model.name.span)
+            .with_label("no `accurate_to` item: accurate to order 1 (linearized)")
+            .with_help(help),
+    })
+}
+
 /// Parses and checks description text; diagnostics of both phases come
 /// with `file` and `source` attached.
 ///

@@ -122,21 +122,25 @@ pub struct HandComparison {
 /// Everything the derivation produced, before collection into terms.
 #[derive(Clone, Debug)]
 pub struct Kinematics {
+    /// The highest total degree in the coordinates kept in the equations
+    /// (1: linearized).
+    pub order: u8,
     /// Names of ids.
     pub names: Names,
     /// Upper end of the domain (an expression of constants).
     pub upper: Expr,
     /// Mass per unit length.
     pub density: Expr,
-    /// Elastic displacement, to second order.
+    /// Elastic displacement, to degree `order + 1`.
     pub displacement: Vector,
-    /// Velocity of the generic point, to second order.
+    /// Velocity of the generic point, to degree `order + 1`.
     pub velocity: Vector,
-    /// Partial velocities per field (first order: what the equations use).
+    /// Partial velocities per field (to degree `order`: what the equations
+    /// use).
     pub partial_velocities: Vec<Vector>,
-    /// Acceleration of the generic point (first order).
+    /// Acceleration of the generic point (to degree `order`).
     pub acceleration: Vector,
-    /// Strain energy density (second order).
+    /// Strain energy density (to degree `order + 1`).
     pub strain_energy: Expr,
     /// Rayleigh dissipation density (a quadratic form in the rates; zero
     /// without a `dissipation` item).
@@ -489,12 +493,57 @@ fn overflow_error(span: Span) -> DeriveError {
     }
 }
 
-/// Lower and derive a checked model.
+/// The orders a derivation supports (see [`derive_order`]).
+pub const SUPPORTED_ORDERS: [u8; 3] = [1, 2, 3];
+
+/// Lower and derive a checked model to first order (the linearized
+/// equations).
 ///
 /// # Errors
 /// Returns every lowering problem found (the checker normally reports them
 /// first, with better messages).
 pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
+    derive_order(model, 1)
+}
+
+/// Lower and derive a checked model, keeping every term of Kane's equations
+/// of total degree at most `order` in the coordinates and their rates.
+///
+/// Why each truncation is exact to degree `K = order`: Kane's equation `i` is
+/// `int rho v_i . a + dU/dq_i`. The partial velocity `v_i = du/dq_i` (plus
+/// the rigid part) loses one degree of the displacement, and it multiplies
+/// the acceleration, whose degree-0 part (the prescribed motion) is not
+/// small; so `v_i` is needed to degree `K`, hence the displacement to degree
+/// `K + 1`. The acceleration multiplies the degree-0 mode shape of `v_i`, so
+/// it is needed to degree `K`. `dU/dq_i` to degree `K` needs `U` to degree
+/// `K + 1`. Every product is therefore truncated at `K + 1` while lowering
+/// (exact, since degrees only add), and the partial velocities, the
+/// acceleration and every integrand at `K`.
+///
+/// # Errors
+/// An order outside [`SUPPORTED_ORDERS`], or every lowering problem found.
+pub fn derive_order(model: &ast::Model, order: u8) -> Result<Kinematics, Vec<DeriveError>> {
+    if !SUPPORTED_ORDERS.contains(&order) {
+        return Err(vec![DeriveError {
+            message: unsupported_order_message(i64::from(order)),
+            span: model.name.span,
+        }]);
+    }
+    crate::sym::with_max_order(u32::from(order) + 1, || derive_at(model, order))
+}
+
+/// The message for an order the derivation does not support.
+#[must_use]
+pub fn unsupported_order_message(order: i64) -> String {
+    let list: Vec<String> = SUPPORTED_ORDERS.iter().map(u8::to_string).collect();
+    format!(
+        "unsupported order {order}: the supported orders are {}",
+        list.join(", ")
+    )
+}
+
+fn derive_at(model: &ast::Model, order: u8) -> Result<Kinematics, Vec<DeriveError>> {
+    let k = u32::from(order);
     let mut errors = Vec::new();
     let mut names = Names {
         model: model.name.text.clone(),
@@ -663,14 +712,14 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
 
     let nf = names.fields.len();
     let mut partial_velocities: Vec<Vector> = (0..nf)
-        .map(|f| velocity.d_coord(f as u16, 1).truncate(1))
+        .map(|f| velocity.d_coord(f as u16, 1).truncate(k))
         .collect();
-    let mut acceleration = velocity.d_time_n(&w).truncate(1);
+    let mut acceleration = velocity.d_time_n(&w).truncate(k);
 
     let mut hand = Vec::new();
     for h in &model.body.hand_stated {
         let stated = try_or_push!(lw.vector(&h.value), Vector::zero(), h.value.span());
-        let stated = stated.truncate(1);
+        let stated = stated.truncate(k);
         let (what, slot): (String, &mut Vector) = match &h.target {
             HandTarget::PartialVelocity(n) => match lw.fields.get(&n.text) {
                 Some(&f) => (
@@ -704,23 +753,23 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
     let mut equations = Vec::with_capacity(nf);
     for f in 0..nf {
         let vr = &partial_velocities[f];
-        let inertia = vr.dot(&acceleration).truncate(1);
+        let inertia = vr.dot(&acceleration).truncate(k);
         let mut parts = vec![Contribution {
             site: Site::Body,
             source: "inertia",
-            integrand: density.mul(&inertia).truncate(1),
+            integrand: density.mul(&inertia).truncate(k),
         }];
         for (m, at) in &point_masses {
             parts.push(Contribution {
                 site: Site::Point(at.clone()),
                 source: "point inertia",
-                integrand: m.mul(&inertia).truncate(1),
+                integrand: m.mul(&inertia).truncate(k),
             });
         }
         parts.push(Contribution {
             site: Site::Body,
             source: "elastic",
-            integrand: strain_energy.d_coord(f as u16, 0).truncate(1),
+            integrand: strain_energy.d_coord(f as u16, 0).truncate(k),
         });
         if !dissipation.is_zero() {
             // Kane's active force of the dissipation is -dR/dqdot; on the
@@ -728,7 +777,7 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
             parts.push(Contribution {
                 site: Site::Body,
                 source: "dissipation",
-                integrand: dissipation.d_coord(f as u16, 1).truncate(1),
+                integrand: dissipation.d_coord(f as u16, 1).truncate(k),
             });
         }
         equations.push(parts);
@@ -741,6 +790,7 @@ pub fn derive(model: &ast::Model) -> Result<Kinematics, Vec<DeriveError>> {
         return Err(errors);
     }
     Ok(Kinematics {
+        order,
         names,
         upper,
         density,

@@ -53,6 +53,12 @@ pub enum Error {
         /// The real cause.
         cause: String,
     },
+    /// An order of the derivation that is not supported.
+    #[error("{}", derive::unsupported_order_message(i64::from(*order)))]
+    UnsupportedOrder {
+        /// What was asked for.
+        order: u8,
+    },
     /// The derived equations cannot be put in the term table's form.
     #[error("model `{model}`: {message}")]
     Linearize {
@@ -70,16 +76,36 @@ pub(crate) fn ast_count_text(fd: &ast::FieldDecl) -> String {
     }
 }
 
-/// Derive a model from description text. `file` names it in diagnostics.
+/// Derive a model from description text, linearized (order 1). `file`
+/// names it in diagnostics.
 ///
 /// # Errors
 /// Every problem of the description, rendered with file, line, column and a
 /// caret, or a failure to collect the equations.
 pub fn derive_source(source: &str, file: &str) -> Result<Derivation, Error> {
+    derive_source_order(source, file, 1)
+}
+
+/// Derive a model from description text, keeping every term of degree at
+/// most `order` (one of [`derive::SUPPORTED_ORDERS`]) in the coordinates and
+/// their rates.
+///
+/// # Errors
+/// An unsupported order, every problem of the description, or a failure to
+/// collect the equations.
+pub fn derive_source_order(source: &str, file: &str, order: u8) -> Result<Derivation, Error> {
+    if !derive::SUPPORTED_ORDERS.contains(&order) {
+        return Err(Error::UnsupportedOrder { order });
+    }
     let model = parse::parse_str(source, file).map_err(|d| Error::Description(Box::new(d)))?;
     check::check(&model, &kanegen_runtime::modes::family_max_derivative)
         .map_err(|d| Error::Description(Box::new(d.with_source(file, source))))?;
-    let kin = derive::derive(&model).map_err(|errs| {
+    check::check_order(&model, order).map_err(|e| {
+        let mut d = diagnostic::Diagnostics::new(file, source);
+        d.push(e);
+        Error::Description(Box::new(d))
+    })?;
+    let kin = derive::derive_order(&model, order).map_err(|errs| {
         let mut d = diagnostic::Diagnostics::new(file, source);
         for e in errs {
             d.push(diagnostic::Diagnostic::new(e.message, e.span));
@@ -97,13 +123,23 @@ pub fn derive_source(source: &str, file: &str) -> Result<Derivation, Error> {
     })
 }
 
-/// Derive a shipped model by name (`cl`, `hdv`) or a description file by path.
+/// Derive a shipped model by name (`cl`, `hdv`) or a description file by
+/// path, linearized (order 1).
 ///
 /// # Errors
 /// An unknown name or unreadable file, or any problem of the description.
 pub fn derive_model(name_or_path: &str) -> Result<Derivation, Error> {
+    derive_model_order(name_or_path, 1)
+}
+
+/// [`derive_model`] to a given order (see [`derive_source_order`]).
+///
+/// # Errors
+/// An unsupported order, an unknown name or unreadable file, or any problem
+/// of the description.
+pub fn derive_model_order(name_or_path: &str, order: u8) -> Result<Derivation, Error> {
     if let Some(src) = models::shipped(name_or_path) {
-        return derive_source(src, &format!("<shipped model `{name_or_path}`>"));
+        return derive_source_order(src, &format!("<shipped model `{name_or_path}`>"), order);
     }
     let path = Path::new(name_or_path);
     // A name that is no file at all is an unknown model; a file that exists
@@ -134,7 +170,7 @@ pub fn derive_model(name_or_path: &str) -> Result<Derivation, Error> {
             e.utf8_error().valid_up_to()
         ),
     })?;
-    let mut d = derive_source(&src, name_or_path)?;
+    let mut d = derive_source_order(&src, name_or_path, order)?;
     d.source_path = Some(path.to_path_buf());
     Ok(d)
 }

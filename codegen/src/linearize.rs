@@ -1,10 +1,14 @@
-//! The `linearize` phase: from Kane's integrands (already truncated to first
-//! order in the coordinates by `derive`) to the term table
-//! `M qdd + G(w) qd + (K + Kc(motion)) q = F(motion)`.
+//! The `linearize` phase: from Kane's integrands (already truncated to the
+//! derivation's order in the coordinates by `derive`) to the term table
+//! `M qdd + G(w) qd + (K + Kc(motion)) q = F(motion)` (plus, above order 1,
+//! terms that multiply products of coordinates).
 //!
-//! Each monomial of an integrand splits into a motion factor (signals), at
-//! most one coordinate, and a spatial part (constants, powers of `x`, mode
-//! functions, nested integrals), which becomes a kernel. Double integrals
+//! Each monomial of an integrand splits into a motion factor (signals), its
+//! coordinate factors (none for forcing, one for a linear term, up to three
+//! at order 3; canonical order: highest time derivative first, then the
+//! field's declaration order, so the term's kind names its first factor),
+//! and a spatial part (constants, powers of `x`, mode functions, nested
+//! integrals), which becomes a kernel. Double integrals
 //! `int_0^L p(x) [int_0^x g(s) ds] dx` whose outer factor `p` is a
 //! polynomial are reduced by swapping the order of integration to
 //! `int_0^L g(x) [P(L) - P(x)] dx` (`P' = p`); anything else keeps its
@@ -202,7 +206,8 @@ fn spatial_integrand(
 
 /// A monomial split into its parts.
 struct Split {
-    coord: Option<CoordRef>,
+    /// Coordinate factors in canonical order (see [`canonical_factors`]).
+    coords: Vec<CoordRef>,
     motion: Vec<(SignalRef, u32)>,
     x_power: u32,
     constants: Vec<(String, i32)>,
@@ -210,9 +215,86 @@ struct Split {
     nested: Vec<Integrand>,
 }
 
+/// The coordinate factors of a monomial, one entry per power.
+type Factors = Vec<(CoordRef, u16, Idx)>;
+
+/// Put coordinate factors in canonical order and give each its kernel index
+/// (`first`, then the next of [`Index::J`], [`Index::K`], [`Index::L`]):
+/// `key` orders them; among factors with equal references (`q_k q_l` of one
+/// field) every assignment of their summation indices is tried and the one
+/// with the smallest kernel kept, so that equal terms written with the
+/// indices swapped group into one.
+fn canonical_factors(
+    mut coords: Factors,
+    key: impl Fn(&(CoordRef, u16, Idx)) -> (u8, u16),
+    first: Index,
+    spatial: &[(Atom, i32)],
+    names: &Names,
+) -> Option<(
+    Vec<CoordRef>,
+    (u32, Vec<(String, i32)>, Vec<ModeFactor>, Vec<Integrand>),
+)> {
+    coords.sort_by_key(|c| key(c));
+    let letters: Vec<Index> = std::iter::once(first)
+        .chain((0..3).filter_map(Index::of_factor).filter(|i| *i != first))
+        .collect();
+    if coords.len() > letters.len() {
+        return None;
+    }
+    // Runs of equal references; their indices may be permuted.
+    let n = coords.len();
+    let mut best: Option<SpatialParts> = None;
+    let mut perm: Vec<usize> = (0..n).collect();
+    loop {
+        let runs_ok = (0..n).all(|p| coords[perm[p]].0 == coords[p].0);
+        if runs_ok {
+            let index_of = |i: Idx| -> Option<Index> {
+                match i {
+                    Idx::I if first != Index::I => Some(Index::I),
+                    s => (0..n).find(|&p| coords[perm[p]].2 == s).map(|p| letters[p]),
+                }
+            };
+            let parts = spatial_integrand(spatial, 0, names, &index_of)?;
+            let better = match &best {
+                None => true,
+                Some(b) => (&parts.2, &parts.3) < (&b.2, &b.3),
+            };
+            if better {
+                best = Some(parts);
+            }
+        }
+        if !next_permutation(&mut perm) {
+            break;
+        }
+    }
+    Some((coords.into_iter().map(|c| c.0).collect(), best?))
+}
+
+/// Advance to the next permutation in lexicographic order (false after the
+/// last). At most three factors: six permutations.
+fn next_permutation(p: &mut [usize]) -> bool {
+    let n = p.len();
+    if n < 2 {
+        return false;
+    }
+    let mut i = n - 1;
+    while i > 0 && p[i - 1] >= p[i] {
+        i -= 1;
+    }
+    if i == 0 {
+        return false;
+    }
+    let mut j = n - 1;
+    while p[j] <= p[i - 1] {
+        j -= 1;
+    }
+    p.swap(i - 1, j);
+    p[i..].reverse();
+    true
+}
+
 fn split(m: &Monomial, names: &Names) -> Result<Split, String> {
-    let mut coord = None;
-    let mut coord_idx = None;
+    let mut coords: Factors = Vec::new();
     let mut motion = Vec::new();
     let mut spatial = Vec::new();
     for (a, p) in &m.atoms {
@@ -225,31 +307,40 @@ fn split(m: &Monomial, names: &Names) -> Result<Split, String> {
                 u32::try_from(*p).map_err(|_| "a term divides by a motion signal".to_string())?,
             )),
             Atom::Coord { field, idx, order } => {
-                if coord.is_some() || *p > 1 {
-                    return Err("a term of the linearized equations has two coordinates".into());
+                if *p > 1 {
+                    return Err("a term has a squared coordinate with one summation index".into());
                 }
-                coord = Some(CoordRef {
-                    field: names.fields[*field as usize].name.clone(),
-                    order: *order,
-                });
-                coord_idx = Some(*idx);
+                coords.push((
+                    CoordRef {
+                        field: names.fields[*field as usize].name.clone(),
+                        order: *order,
+                    },
+                    *field,
+                    *idx,
+                ));
             }
             _ => spatial.push((a.clone(), *p)),
         }
     }
-    let index_of = |i: Idx| -> Option<Index> {
-        match i {
-            Idx::I => Some(Index::I),
-            s if Some(s) == coord_idx => Some(Index::J),
-            _ => None,
-        }
-    };
-    let (x_power, constants, modes, nested) = spatial_integrand(&spatial, 0, names, &index_of)
-        .ok_or_else(|| {
-            format!("a term has a spatial factor the kernel table cannot represent: {m:?}")
-        })?;
+    if coords.len() > 3 {
+        return Err(format!(
+            "a term of the equations multiplies {} coordinates; the term table holds at most 3",
+            coords.len()
+        ));
+    }
+    // Highest time derivative first, then the field's declaration order.
+    let (coords, (x_power, constants, modes, nested)) = canonical_factors(
+        coords,
+        |(c, f, _)| (u8::MAX - c.order, *f),
+        Index::J,
+        &spatial,
+        names,
+    )
+    .ok_or_else(|| {
+        format!("a term has a spatial factor the kernel table cannot represent: {m:?}")
+    })?;
     Ok(Split {
-        coord,
+        coords,
         motion,
         x_power,
         constants,
@@ -259,7 +350,7 @@ fn split(m: &Monomial, names: &Names) -> Result<Split, String> {
 }
 
 type GroupKey = (
-    Option<CoordRef>,
+    Vec<CoordRef>,
     Vec<(SignalRef, u32)>,
     Domain,
     Vec<ModeFactor>,
@@ -287,7 +378,7 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
         for m in integrand.terms() {
             let s = split(m, &k.names)?;
             groups
-                .entry((s.coord, s.motion, domain.clone(), s.modes, s.nested))
+                .entry((s.coords, s.motion, domain.clone(), s.modes, s.nested))
                 .or_default()
                 .push(WeightMonomial {
                     coeff: m.coeff.to_ir(),
@@ -299,9 +390,9 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
     let _ = upper_w;
     // Step 2: normalize each weight (content 1, leading term positive) and
     // regroup by kernel, summing motion monomials.
-    type KernelKey = (Option<CoordRef>, Kernel);
+    type KernelKey = (Vec<CoordRef>, Kernel);
     let mut kernels: BTreeMap<KernelKey, BTreeMap<Vec<(SignalRef, u32)>, Q>> = BTreeMap::new();
-    for ((coord, motion, domain, modes, nested), ws) in groups {
+    for ((coords, motion, domain, modes, nested), ws) in groups {
         let w = canonical_weight(ws);
         if w.terms.is_empty() {
             continue;
@@ -332,7 +423,7 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
             },
         };
         let e = kernels
-            .entry((coord, kernel))
+            .entry((coords, kernel))
             .or_default()
             .entry(motion)
             .or_insert(Q::ZERO);
@@ -340,8 +431,8 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
     }
     // Step 3: terms, with kinds. Forcing is moved to the right-hand side.
     let mut terms = Vec::new();
-    for ((coord, kernel), motions) in kernels {
-        let sign = if coord.is_none() { -Q::ONE } else { Q::ONE };
+    for ((coords, kernel), motions) in kernels {
+        let sign = if coords.is_empty() { -Q::ONE } else { Q::ONE };
         let mut mt: Vec<MotionMonomial> = motions
             .into_iter()
             .filter(|(_, c)| !c.is_zero())
@@ -355,6 +446,9 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
         }
         mt.sort_by(|a, b| a.factors.cmp(&b.factors));
         let motion = MotionPoly { terms: mt };
+        let mut coords = coords.into_iter();
+        let coord = coords.next();
+        let products: Vec<CoordRef> = coords.collect();
         let kind = match &coord {
             None => TermKind::Forcing,
             Some(c) => match (c.order, motion.is_constant()) {
@@ -369,26 +463,34 @@ fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<T
         terms.push(Term {
             kind,
             coordinate: coord,
-            products: Vec::new(),
+            products,
             motion,
             kernel,
         });
     }
     terms.sort_by(|a, b| {
-        (a.kind, &a.coordinate, &a.kernel).cmp(&(b.kind, &b.coordinate, &b.kernel))
+        (a.kind, &a.coordinate, &a.products, &a.kernel).cmp(&(
+            b.kind,
+            &b.coordinate,
+            &b.products,
+            &b.kernel,
+        ))
     });
     Ok(terms)
 }
 
-/// Outputs: the displacement components at the end of the domain.
+/// Outputs: the displacement components at the end of the domain, to degree
+/// `max(2, order + 1)` in the coordinates (an output is a function of the
+/// state, not part of the equations: its terms are exact to that degree).
 fn outputs(k: &Kinematics) -> Result<Vec<Output>, String> {
     let at = weight_of(&k.upper, &k.names)
         .ok_or("the domain's upper end must be an expression of constants")?;
+    let degree = (u32::from(k.order) + 1).max(2);
     let mut out = Vec::new();
     for (c, comp) in k.displacement.0.iter().enumerate() {
         let mut groups: OutputGroups = BTreeMap::new();
-        for m in comp.terms() {
-            let mut coords: Vec<(CoordRef, Idx)> = Vec::new();
+        for m in comp.truncate(degree).terms() {
+            let mut coords: Factors = Vec::new();
             let mut spatial = Vec::new();
             for (a, p) in &m.atoms {
                 match a {
@@ -399,6 +501,7 @@ fn outputs(k: &Kinematics) -> Result<Vec<Output>, String> {
                                     field: k.names.fields[*field as usize].name.clone(),
                                     order: *order,
                                 },
+                                *field,
                                 *idx,
                             ));
                         }
@@ -409,23 +512,23 @@ fn outputs(k: &Kinematics) -> Result<Vec<Output>, String> {
                     _ => spatial.push((a.clone(), *p)),
                 }
             }
-            coords.sort_by(|a, b| a.0.cmp(&b.0));
-            let idx_i = coords.first().map(|c| c.1);
-            let idx_j = coords.get(1).map(|c| c.1);
-            let index_of = |i: Idx| -> Option<Index> {
-                if Some(i) == idx_i {
-                    Some(Index::I)
-                } else if Some(i) == idx_j {
-                    Some(Index::J)
-                } else {
-                    None
-                }
+            // By reference (field name, then time derivative), as before;
+            // the first carries `I`.
+            let refs: Vec<CoordRef> = {
+                let mut r: Vec<CoordRef> = coords.iter().map(|c| c.0.clone()).collect();
+                r.sort();
+                r.dedup();
+                r
             };
-            let (x_power, constants, modes, nested) =
-                spatial_integrand(&spatial, 0, &k.names, &index_of)
+            let rank = |c: &(CoordRef, u16, Idx)| {
+                let p = refs.iter().position(|r| *r == c.0).unwrap_or(0);
+                (0, u16::try_from(p).unwrap_or(u16::MAX))
+            };
+            let (coordinates, (x_power, constants, modes, nested)) =
+                canonical_factors(coords, rank, Index::I, &spatial, &k.names)
                     .ok_or("an output has a spatial factor the kernel table cannot represent")?;
             groups
-                .entry((coords.into_iter().map(|c| c.0).collect(), modes, nested))
+                .entry((coordinates, modes, nested))
                 .or_default()
                 .push(WeightMonomial {
                     coeff: m.coeff.to_ir(),
@@ -492,6 +595,12 @@ fn max_derivatives(eqs: &[EquationFamily], outs: &[Output], field: &str) -> u8 {
 /// A message when a term cannot be represented (a description whose
 /// equations are not linearizable into the table's form).
 pub fn linearize(k: &Kinematics) -> Result<DerivedSystem, String> {
+    // The reductions below rebuild expressions: they must keep the degrees
+    // the derivation kept (and the outputs' one more).
+    crate::sym::with_max_order(u32::from(k.order) + 1, || linearize_at(k))
+}
+
+fn linearize_at(k: &Kinematics) -> Result<DerivedSystem, String> {
     let _ = crate::sym::take_overflow();
     let upper = weight_of(&k.upper, &k.names)
         .ok_or("the domain's upper end must be an expression of constants")?;
@@ -529,6 +638,6 @@ pub fn linearize(k: &Kinematics) -> Result<DerivedSystem, String> {
         domain_upper: upper,
         equations,
         outputs,
-        order: 1,
+        order: k.order,
     })
 }

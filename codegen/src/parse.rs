@@ -13,6 +13,7 @@
 //!              | "constants" NAME ("," NAME)* ","? ";"
 //!              | "frame" NAME "{" frame_item* "}"
 //!              | "body" NAME "on" NAME "in" expr ".." expr "{" body_item* "}"
+//!              | "accurate_to" "order" INTEGER ";"
 //! frame_item  := "basis" NAME "," NAME "," NAME ";"
 //!              | "angular_velocity" NAME "=" "(" NAME "," NAME "," NAME ")" ";"
 //!              | "base_velocity" NAME "=" "(" NAME "," NAME "," NAME ")" ";"
@@ -82,6 +83,8 @@ mod kw {
     syn::custom_keyword!(check);
     syn::custom_keyword!(partial_velocity);
     syn::custom_keyword!(acceleration);
+    syn::custom_keyword!(accurate_to);
+    syn::custom_keyword!(order);
 }
 
 /// Deepest nesting of parentheses, calls and unary minus the parser follows.
@@ -91,7 +94,7 @@ const MAX_DELIMITER_DEPTH: usize = 100;
 /// Deepest expression tree accepted (keeps later recursive phases safe).
 const MAX_TREE_DEPTH: usize = 400;
 
-const TOP_KEYWORDS: &[&str] = &["model", "constants", "frame", "body"];
+const TOP_KEYWORDS: &[&str] = &["model", "constants", "frame", "body", "accurate_to"];
 const FRAME_KEYWORDS: &[&str] = &["basis", "angular_velocity", "base_velocity"];
 const BODY_KEYWORDS: &[&str] = &[
     "density",
@@ -512,6 +515,8 @@ enum TopItem {
         span: Span,
     },
     Constants(Vec<Name>, Span),
+    /// `accurate_to order K;`: the order and the item's span.
+    Accuracy(u8, Span),
     Frame(RawFrame),
     Body(RawBody),
 }
@@ -520,7 +525,7 @@ impl TopItem {
     fn span(&self) -> Span {
         match self {
             TopItem::Model { span, .. } => *span,
-            TopItem::Constants(_, kw) => *kw,
+            TopItem::Constants(_, kw) | TopItem::Accuracy(_, kw) => *kw,
             TopItem::Frame(f) => f.kw,
             TopItem::Body(b) => b.kw,
         }
@@ -549,6 +554,20 @@ impl Parse for TopItem {
             let names = parse_name_list(input, "a constant name", kw.span)?;
             expect_semi(input, "the constants", last_span(&names, kw.span))?;
             Ok(TopItem::Constants(names, kw.span))
+        } else if input.peek(kw::accurate_to) {
+            let kw: kw::accurate_to = input.parse()?;
+            if !input.peek(kw::order) {
+                return Err(err_help(
+                    input.span(),
+                    "expected `order` after `accurate_to`",
+                    format!("found {}", found(input)),
+                    "write e.g. `accurate_to order 3;`",
+                ));
+            }
+            input.parse::<kw::order>()?;
+            let lit = accuracy_order(input)?;
+            expect_semi(input, "the order", lit.1)?;
+            Ok(TopItem::Accuracy(lit.0, join(kw.span, lit.1)))
         } else if input.peek(kw::frame) {
             Ok(TopItem::Frame(input.parse()?))
         } else if input.peek(kw::body) {
@@ -558,9 +577,39 @@ impl Parse for TopItem {
                 input.span(),
                 "expected an item",
                 format!("found {}", found(input)),
-                "items are `model`, `constants`, `frame` and `body`",
+                "items are `model`, `constants`, `frame`, `body` and `accurate_to`",
             ))
         }
+    }
+}
+
+/// The order of `accurate_to order K`: one of the derivation's supported
+/// orders.
+fn accuracy_order(input: ParseStream) -> syn::Result<(u8, Span)> {
+    let supported = || {
+        crate::derive::SUPPORTED_ORDERS
+            .iter()
+            .map(|k| format!("`{k}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if !input.peek(syn::LitInt) {
+        return Err(err_help(
+            input.span(),
+            "expected an integer order after `accurate_to order`",
+            format!("found {}", found(input)),
+            format!("the supported orders are {}", supported()),
+        ));
+    }
+    let lit: syn::LitInt = input.parse()?;
+    match lit.base10_parse::<u8>() {
+        Ok(k) if crate::derive::SUPPORTED_ORDERS.contains(&k) => Ok((k, lit.span())),
+        _ => Err(err_help(
+            lit.span(),
+            format!("unsupported order `{lit}`"),
+            "not an order the derivation supports",
+            format!("the supported orders are {}", supported()),
+        )),
     }
 }
 
@@ -1350,6 +1399,7 @@ fn assemble(
     let mut constants = Vec::new();
     let mut frame: Option<(Frame, Span)> = None;
     let mut body: Option<(Body, Span)> = None;
+    let mut accuracy: Option<crate::ast::Accuracy> = None;
     let tried = |k: &str| attempted.iter().any(|a| a == k);
     let items_empty = items.is_empty();
     let mut frame_seen = false;
@@ -1378,6 +1428,13 @@ fn assemble(
                 }
             }
             TopItem::Constants(mut names, _) => constants.append(&mut names),
+            TopItem::Accuracy(order, span) => {
+                if let Some(first) = &accuracy {
+                    dup(diags, span, "accurate_to", first.span);
+                } else {
+                    accuracy = Some(crate::ast::Accuracy { order, span });
+                }
+            }
             TopItem::Frame(raw) => {
                 frame_seen = true;
                 let kw = raw.kw;
@@ -1440,6 +1497,7 @@ fn assemble(
         frame: frame?.0,
         constants,
         body: body?.0,
+        accuracy,
     })
 }
 

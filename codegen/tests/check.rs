@@ -21,7 +21,12 @@ fn fixture(name: &str) -> std::path::PathBuf {
 }
 
 const CL: &str = include_str!("../models/cl.kane");
-const HDV: &str = include_str!("../models/hdv.kane");
+/// The two-term (order-1) HDV description as it was shipped before the
+/// shipped one was made accurate to order 3: the error-message tests below
+/// mutate its text, and their snapshots pin line and column numbers.
+const HDV: &str = include_str!("fixtures/hdv_linear.kane");
+/// The shipped HDV description.
+const HDV_SHIPPED: &str = include_str!("../models/hdv.kane");
 
 /// The rendered diagnostics of a description that parses but must not check.
 fn check_err(source: &str) -> String {
@@ -57,6 +62,17 @@ fn cl_report() {
 fn hdv_report() {
     let (_, r) = check_str(HDV, "hdv.kane", &families).unwrap();
     assert_eq!(r.lets, vec![("u1".to_string(), Ty::Scalar)]);
+    let (m, r3) = check_str(HDV_SHIPPED, "hdv.kane", &families).unwrap();
+    assert_eq!(
+        r3.lets,
+        vec![
+            ("slope2".to_string(), Ty::Scalar),
+            ("u1".to_string(), Ty::Scalar),
+            ("coupling".to_string(), Ty::Scalar)
+        ]
+    );
+    assert_eq!(m.accurate_order(), 3, "the shipped hdv declares order 3");
+    assert_eq!(r3.derivative_orders["u2"], 2);
     assert_eq!(
         r.item_type("velocity"),
         None,

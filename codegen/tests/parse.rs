@@ -96,8 +96,9 @@ fn cl_structure() {
 fn hdv_structure() {
     let m = parse_str(shipped("hdv").unwrap(), "hdv.kane").unwrap();
     assert_eq!(m.body.fields[0].name.text, "s");
-    assert_eq!(m.body.lets.len(), 1);
-    assert_eq!(m.body.lets[0].name.text, "u1");
+    let lets: Vec<&str> = m.body.lets.iter().map(|l| l.name.text.as_str()).collect();
+    assert_eq!(lets, ["slope2", "u1", "coupling"]);
+    assert_eq!(m.accurate_order(), 3);
     assert!(matches!(m.body.velocity, Some(Velocity::Auto(_))));
 }
 

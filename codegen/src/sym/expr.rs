@@ -5,10 +5,37 @@ use std::cell::Cell;
 use std::collections::BTreeMap;
 
 /// Expressions are truncated above this total order in the generalized
-/// coordinates. The linearized equations need the velocity and the strain
-/// energy to second order (a partial velocity loses one order) and nothing
-/// beyond, so truncating every product here is exact for them.
+/// coordinates by default. The linearized equations need the velocity and
+/// the strain energy to second order (a partial velocity loses one order) and
+/// nothing beyond, so truncating every product here is exact for them. A
+/// derivation to order `K` raises the bound to `K + 1` for its duration
+/// ([`with_max_order`]).
 pub const MAX_ORDER: u32 = 2;
+
+thread_local! {
+    static TRUNCATION: Cell<u32> = const { Cell::new(MAX_ORDER) };
+}
+
+/// The total order above which products and sums drop monomials now.
+#[must_use]
+pub fn max_order() -> u32 {
+    TRUNCATION.with(Cell::get)
+}
+
+/// Run `f` with expressions truncated above `max` instead of [`MAX_ORDER`]
+/// (restored afterwards, also on unwinding). Truncating every product at the
+/// highest degree a derivation needs is exact for it, because degrees only
+/// add, and it is what keeps the expressions small.
+pub fn with_max_order<T>(max: u32, f: impl FnOnce() -> T) -> T {
+    struct Restore(u32);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            TRUNCATION.with(|c| c.set(self.0));
+        }
+    }
+    let _restore = Restore(TRUNCATION.with(|c| c.replace(max)));
+    f()
+}
 
 /// A mode index: the equation index `i`, or a summation index bound by the
 /// monomial it occurs in.
@@ -277,7 +304,7 @@ impl Monomial {
     }
 
     fn mul(&self, other: &Monomial) -> Option<Monomial> {
-        if self.order() + other.order() > MAX_ORDER {
+        if self.order() + other.order() > max_order() {
             return None;
         }
         let other = other.freshen();
@@ -369,8 +396,9 @@ impl Expr {
     #[must_use]
     pub fn from_monomials(ms: Vec<Monomial>) -> Expr {
         let mut map: BTreeMap<Vec<(Atom, i32)>, Q> = BTreeMap::new();
+        let max = max_order();
         for m in ms {
-            if m.coeff.is_zero() || m.order() > MAX_ORDER {
+            if m.coeff.is_zero() || m.order() > max {
                 continue;
             }
             let m = m.canonical();
@@ -442,7 +470,7 @@ impl Expr {
         )
     }
 
-    /// Product, truncated above [`MAX_ORDER`]; the right factor's summation
+    /// Product, truncated above [`max_order`]; the right factor's summation
     /// indices are renamed apart from the left's.
     #[must_use]
     pub fn mul(&self, o: &Expr) -> Expr {

@@ -25,7 +25,8 @@
 //!   variable `k` is `k + 1`), which makes equal integrals structurally equal.
 //!
 //! Expressions are truncated at [`MAX_ORDER`] in the generalized coordinates:
-//! the linearized equations need no more (see `linearize`).
+//! the linearized equations need no more (see `linearize`); a derivation to
+//! a higher order raises the bound for its duration ([`with_max_order`]).
 
 mod eval;
 mod expr;
@@ -33,6 +34,6 @@ mod rational;
 mod vector;
 
 pub use eval::{Env, EvalError, Evaluator};
-pub use expr::{Atom, Expr, Idx, Integral, MAX_ORDER, Monomial};
+pub use expr::{Atom, Expr, Idx, Integral, MAX_ORDER, Monomial, max_order, with_max_order};
 pub use rational::{Q, take_overflow};
 pub use vector::Vector;
