@@ -116,6 +116,11 @@ enum Command {
         /// specialization.
         #[arg(long = "constant", value_name = "NAME=VALUE", value_parser = parse_constant)]
         constants: Vec<(String, f64)>,
+        /// The order of the equations: keep every term of total degree at
+        /// most K in the coordinates and their rates (1, 2 or 3; default
+        /// 1, or the `--scene`'s `order`).
+        #[arg(long, value_name = "K")]
+        order: Option<u8>,
     },
     /// Print the generated kernel source for a model and mode counts, as
     /// `build.rs` would produce it.
@@ -176,12 +181,14 @@ fn main() -> ExitCode {
             scene,
             diff,
             constants,
+            order,
         } => commands::audit::run(
             &model,
             format,
             scene.as_deref(),
             diff.as_deref(),
             &constants,
+            order,
         ),
         Command::Generate {
             model,

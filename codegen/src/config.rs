@@ -189,6 +189,7 @@ pub struct Config {
     header_version: bool,
     quadrature: QuadratureOptions,
     emit_rerun_if_changed: Option<bool>,
+    order: Option<u8>,
 }
 
 impl Default for Config {
@@ -213,7 +214,21 @@ impl Config {
             header_version: true,
             quadrature: QuadratureOptions::default(),
             emit_rerun_if_changed: None,
+            order: None,
         }
+    }
+
+    /// The order of the equations derived from the model (default 1, the
+    /// linearized model; 1, 2 or 3, see `docs/higher-order.md`): every term
+    /// of total degree at most `order` in the coordinates and their rates
+    /// is kept. Scene files given with [`Config::scene_file`] must ask for
+    /// the same order (their top-level `order`) when this is set, and give
+    /// it when not. An unsupported order, or one the description is not
+    /// accurate enough for, is an error of [`Config::generate`]. Has no
+    /// effect on [`Config::system`], which is already derived.
+    pub fn order(&mut self, order: u8) -> &mut Self {
+        self.order = Some(order);
+        self
     }
 
     /// A shipped model (`cl`, `hdv`) or the path of a description file.
@@ -291,6 +306,17 @@ impl Config {
             let modes = scene
                 .field_modes(&sys)
                 .map_err(|e| GenerateError::SceneFile(format!("{}: {e}", path.display())))?;
+            let wanted = self.order.or(cfg.order).unwrap_or(scene.order());
+            if scene.order() != wanted {
+                return Err(GenerateError::SceneFile(format!(
+                    "{}: the scene asks for order {} but the configuration derives order {wanted} \
+                     (`Config::order` or the first scene file); one Config generates one model \
+                     at one order",
+                    path.display(),
+                    scene.order()
+                )));
+            }
+            cfg.order = Some(wanted);
             match &first {
                 None => {
                     if self.model.is_none() {
@@ -388,12 +414,13 @@ impl Config {
         match &self.model {
             None => Err(GenerateError::NoModel),
             Some(ModelSource::NameOrPath(n)) => {
-                let d = crate::derive_model(n)?;
+                let d = crate::derive_model_order(n, self.order.unwrap_or(1))?;
                 Ok((d.system, d.source_path.into_iter().collect()))
             }
-            Some(ModelSource::Source { text, file }) => {
-                Ok((crate::derive_source(text, file)?.system, Vec::new()))
-            }
+            Some(ModelSource::Source { text, file }) => Ok((
+                crate::derive_source_order(text, file, self.order.unwrap_or(1))?.system,
+                Vec::new(),
+            )),
             Some(ModelSource::System(s)) => Ok(((**s).clone(), Vec::new())),
         }
     }

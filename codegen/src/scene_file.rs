@@ -51,6 +51,13 @@
 //! is more likely a misspelt 2 %), and a field with 0 modes cannot be
 //! damped (an error, as an `[initial]` value for it is).
 //!
+//! An optional top-level `order = K` (a contract; default 1, the
+//! linearized model) asks for the equations of order `K`: every term of
+//! total degree at most `K` in the elastic coordinates and their rates
+//! (`docs/higher-order.md`). The supported orders are 1, 2 and 3; any other
+//! value, or one the model's description is not accurate enough for (its
+//! `accurate_to order` item), is an error at the key.
+//!
 //! Every problem is reported as a [`SceneError`] naming the file, the line
 //! and column, the dotted key and what was expected.
 
@@ -73,14 +80,26 @@ use toml::de::{DeTable, DeValue};
 /// The generator's error (unknown model, unreadable file, a located
 /// problem of the description).
 pub fn derived_system(model: &str) -> Result<Arc<DerivedSystem>, crate::Error> {
-    static CACHE: OnceLock<Mutex<HashMap<String, Arc<DerivedSystem>>>> = OnceLock::new();
+    derived_system_order(model, 1)
+}
+
+/// [`derived_system`] at a given order of the derivation (cached per model
+/// and order).
+///
+/// # Errors
+/// The generator's error, also an unsupported order or a description not
+/// accurate enough for it.
+pub fn derived_system_order(model: &str, order: u8) -> Result<Arc<DerivedSystem>, crate::Error> {
+    type Cache = Mutex<HashMap<(String, u8), Arc<DerivedSystem>>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
-    if let Some(d) = cache.lock().ok().and_then(|c| c.get(model).cloned()) {
+    let key = (model.to_string(), order);
+    if let Some(d) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
         return Ok(d);
     }
-    let system = Arc::new(crate::derive_model(model)?.system);
+    let system = Arc::new(crate::derive_model_order(model, order)?.system);
     if let Ok(mut c) = cache.lock() {
-        c.insert(model.to_string(), system.clone());
+        c.insert(key, system.clone());
     }
     Ok(system)
 }
@@ -411,6 +430,10 @@ pub struct Scene {
     /// issue's format: an optional `[constants]` table, e.g. `R = 0.5` for a
     /// hub offset), by the description's names.
     pub constants: Vec<(String, f64)>,
+    /// The order of the equations (top-level `order = K`, default 1): every
+    /// term of total degree at most `K` in the elastic coordinates and their
+    /// rates is kept (see `docs/higher-order.md`).
+    pub order: u8,
     /// Modal damping ratios (an extension of the issue's format: an
     /// optional `[damping]` table, keyed like `[modes]`), `(key as written,
     /// ratio)` in the model's field order; a field not listed is undamped.
@@ -462,7 +485,14 @@ impl Scene {
     /// The model cannot be derived (it was derivable when the scene was
     /// loaded, so only a description file changed since can fail).
     pub fn system(&self) -> Result<Arc<DerivedSystem>, crate::Error> {
-        derived_system(&self.model)
+        derived_system_order(&self.model, self.order)
+    }
+
+    /// The order of the equations the scene asks for (the top-level key
+    /// `order`; 1, the linearized model, when absent).
+    #[must_use]
+    pub fn order(&self) -> u8 {
+        self.order
     }
 
     /// The profile of a signal (zero if the scene does not give it).
@@ -628,6 +658,8 @@ impl Scene {
 #[serde(deny_unknown_fields)]
 struct RawScene {
     model: Spanned<String>,
+    #[serde(default)]
+    order: Option<Spanned<i64>>,
     beam: Spanned<RawBeam>,
     modes: Spanned<RawModes>,
     #[serde(default)]
@@ -687,8 +719,9 @@ struct RawSolve {
 }
 
 /// The keys of the top level of a scene.
-const ROOT_KEYS: [&str; 8] = [
+const ROOT_KEYS: [&str; 9] = [
     "model",
+    "order",
     "beam",
     "modes",
     "motion",
@@ -801,6 +834,7 @@ impl Ctx<'_> {
         message = message
             .replace("unknown field", "unknown key")
             .replace("expected u32", "expected a whole number >= 0")
+            .replace("expected i64", "expected a whole number")
             .replace("expected f64", "expected a number")
             .replace("expected a string", "expected a quoted string");
         SceneError {
@@ -861,18 +895,53 @@ impl Ctx<'_> {
             }
         };
         // Every further name (fields, signals, outputs) is the model's.
-        let system = derived_system(&model).map_err(|e| {
+        let derive_error = |e: crate::Error, lead: String| {
             let text = e.to_string();
             let mut lines = text.lines();
             let first = lines.next().unwrap_or_default();
             let rest: Vec<&str> = lines.collect();
-            let mut message = format!("model `{model_name}` cannot be derived: {first}");
+            let mut message = format!("{lead}{first}");
             for line in rest {
                 message.push('\n');
                 message.push_str(line);
             }
+            message
+        };
+        let system = derived_system(&model).map_err(|e| {
+            let message = derive_error(e, format!("model `{model_name}` cannot be derived: "));
             self.err("model", raw.model.span(), message)
         })?;
+        // order: the model derives at order 1 (above); what fails beyond is
+        // the order's problem, reported at its key.
+        let order = match &raw.order {
+            None => 1,
+            Some(v) => {
+                let k = *v.get_ref();
+                let Some(k) = u8::try_from(k)
+                    .ok()
+                    .filter(|k| crate::derive::SUPPORTED_ORDERS.contains(k))
+                else {
+                    return Err(self.err(
+                        "order",
+                        v.span(),
+                        crate::derive::unsupported_order_message(k),
+                    ));
+                };
+                k
+            }
+        };
+        let system = if order == 1 {
+            system
+        } else {
+            derived_system_order(&model, order).map_err(|e| {
+                let span = raw.order.as_ref().map_or(raw.model.span(), Spanned::span);
+                let message = derive_error(
+                    e,
+                    format!("model `{model_name}` cannot be derived at order {order}: "),
+                );
+                self.err("order", span, message)
+            })?
+        };
 
         // beam
         let b = raw.beam.get_ref();
@@ -1166,6 +1235,7 @@ impl Ctx<'_> {
         });
 
         Ok(Scene {
+            order,
             damping,
             constants,
             file: self.file.to_string(),
@@ -1412,6 +1482,61 @@ rtol = 1e-10
 atol = 1e-12
 output_every = 0.1
 "#;
+
+    fn with_order(line: &str, model: &str) -> Result<Scene, SceneError> {
+        let text = GOOD.replacen("model = \"hdv\"", &format!("model = \"{model}\"\n{line}"), 1);
+        assert_ne!(text, GOOD, "the model line is in the scene");
+        Scene::parse(&text, "order.toml", Path::new("."))
+    }
+
+    #[test]
+    fn order_defaults_to_one_and_selects_the_derivation() {
+        let s = Scene::parse(GOOD, "good.toml", Path::new(".")).unwrap();
+        assert_eq!(s.order(), 1);
+        assert_eq!(s.system().unwrap().order, 1);
+        let s3 = with_order("order = 3", "hdv").unwrap();
+        assert_eq!(s3.order(), 3);
+        let sys = s3.system().unwrap();
+        assert_eq!(sys.order, 3);
+        assert!(
+            sys.equations
+                .iter()
+                .flat_map(|e| &e.terms)
+                .any(|t| t.degree() == 3),
+            "order 3 keeps cubic terms"
+        );
+    }
+
+    #[test]
+    fn a_bad_order_is_located_at_its_key() {
+        // Line 3 of the scene: `model = ...` is line 2 (GOOD starts with a
+        // newline), the inserted `order` line 3.
+        let e = with_order("order = 4", "hdv").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("order"));
+        assert_eq!(e.position, Some((3, 9)));
+        assert!(
+            e.message
+                .contains("unsupported order 4: the supported orders are 1, 2, 3"),
+            "{e}"
+        );
+        let e = with_order("order = -1", "hdv").unwrap_err();
+        assert!(e.message.contains("unsupported order -1"), "{e}");
+        let e = with_order("order = 2.5", "hdv").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("order"), "{e}");
+        assert!(e.message.contains("expected a whole number"), "{e}");
+        let e = with_order("order = \"3\"", "hdv").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("order"), "{e}");
+    }
+
+    #[test]
+    fn an_order_the_description_is_not_accurate_for_is_refused_at_the_key() {
+        // CL declares no accuracy: it is a linear model.
+        let e = with_order("order = 3", "cl").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("order"));
+        assert_eq!(e.position.map(|p| p.0), Some(3));
+        assert!(e.message.contains("accurate to order 1 only"), "{e}");
+        assert!(e.message.contains("accurate_to order 3;"), "{e}");
+    }
 
     #[test]
     fn the_issue_example_parses() {

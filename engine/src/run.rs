@@ -934,7 +934,17 @@ pub fn run_with(scene: &Scene, how: Specialize, progress: &dyn Fn(f64)) -> Resul
 /// # Errors
 /// The generator's message (file, line, caret) as the reason.
 pub fn derivation(model: &str) -> Result<kanegen::Derivation, Error> {
-    kanegen::derive_model(model).map_err(|e| Error::new(format!("model `{model}`: {e}")))
+    derivation_order(model, 1)
+}
+
+/// [`derivation`] to a given order of the equations (1, 2 or 3).
+///
+/// # Errors
+/// The generator's message, also for an unsupported order or a description
+/// not accurate enough for it.
+pub fn derivation_order(model: &str, order: u8) -> Result<kanegen::Derivation, Error> {
+    kanegen::derive_model_order(model, order)
+        .map_err(|e| Error::new(format!("model `{model}`: {e}")))
 }
 
 #[cfg(test)]

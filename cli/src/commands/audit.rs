@@ -1,4 +1,5 @@
-//! `kanegen audit MODEL [--format ...] [--scene SCENE.toml] [--diff OTHER]`.
+//! `kanegen audit MODEL [--format ...] [--scene SCENE.toml] [--diff OTHER]
+//! [--order K]`.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -37,34 +38,39 @@ impl Format {
     }
 }
 
-/// Print the audit of `model` to standard output.
+/// Print the audit of `model` to standard output, derived to `order` (else
+/// the scene's order, else 1); a `diff` model is derived to the same order.
 ///
 /// # Errors
-/// A model that cannot be derived, or a scene that cannot be read or does
-/// not fit the model.
+/// A model that cannot be derived (also at the order asked), or a scene that
+/// cannot be read or does not fit the model.
 pub fn run(
     model: &str,
     format: Format,
     scene: Option<&Path>,
     diff: Option<&str>,
     overrides: &[(String, f64)],
+    order: Option<u8>,
 ) -> Result<(), CliError> {
     if scene.is_none() && !overrides.is_empty() {
         return Err(CliError::new(
             "`--constant` needs `--scene`: the audited equations are symbolic in the constants",
         ));
     }
-    let a = engine::derivation(model)?;
+    let loaded = scene.map(Scene::load).transpose()?;
+    let order = order
+        .or(loaded.as_ref().map(Scene::order))
+        .unwrap_or(1);
+    let a = engine::derivation_order(model, order)?;
     let mut out = match diff {
         Some(other) => {
-            let b = engine::derivation(other)?;
+            let b = engine::derivation_order(other, order)?;
             audit::diff(&a, &b, format.library())
         }
         None if scene.is_some() && format == Format::Json => String::new(),
         None => audit::render(&a, format.library()),
     };
-    if let Some(path) = scene {
-        let mut scene = Scene::load(path)?;
+    if let Some(mut scene) = loaded {
         scene.set_constants(overrides);
         if let Some((n, _)) = overrides
             .iter()

@@ -149,7 +149,10 @@ fn term_line(names: &Names, density: &str, upper: &str, t: &Term, st: Style) -> 
     };
     let sep = if st == Style::Latex { " \\, " } else { " * " };
     match &t.coordinate {
-        Some(c) => format!("{mot}{k}{sep}{}", notation::coordinate(names, c, st)),
+        Some(c) if t.products.is_empty() => {
+            format!("{mot}{k}{sep}{}", notation::coordinate(names, c, st))
+        }
+        Some(_) => format!("{mot}{k}{sep}{}", notation::factors(names, t.factors(), st)),
         None => format!("{mot}{k}"),
     }
 }
@@ -200,13 +203,29 @@ fn family(out: &mut String, d: &Derivation, f: Format, eq: &EquationFamily) {
         TermKind::StiffnessCorrection,
         TermKind::Forcing,
     ];
-    for kind in kinds {
-        let terms: Vec<&Term> = eq.terms.iter().filter(|t| t.kind == kind).collect();
-        if terms.is_empty() {
+    // Within a kind, by degree: a linear model's terms are all of degree 0
+    // or 1 and read as before; higher degrees get their own heading.
+    let max_degree = eq.terms.iter().map(Term::degree).max().unwrap_or(0);
+    for (kind, degree) in kinds
+        .into_iter()
+        .flat_map(|k| (0..=max_degree.max(1)).map(move |d| (k, d)))
+    {
+        let terms: Vec<&Term> = eq
+            .terms
+            .iter()
+            .filter(|t| t.kind == kind && t.degree().max(1) == degree.max(1))
+            .collect();
+        if terms.is_empty() || degree == 0 {
             continue;
         }
         let side = if kind == TermKind::Forcing {
             " (right-hand side)"
+        } else if degree > 1 {
+            match degree {
+                2 => " (degree 2)",
+                3 => " (degree 3)",
+                _ => " (degree > 3)",
+            }
         } else {
             ""
         };
@@ -242,6 +261,15 @@ fn count_of(names: &Names, field: &str) -> String {
         .map_or_else(|| "?".into(), |m| m.count.clone())
 }
 
+/// `what (first order)`, or `what (to degree K)` above order 1.
+fn degree_label(what: &str, order: u8) -> String {
+    if order <= 1 {
+        format!("{what} (first order)")
+    } else {
+        format!("{what} (to degree {order})")
+    }
+}
+
 /// Render the whole derivation.
 #[must_use]
 pub fn render(d: &Derivation, f: Format) -> String {
@@ -260,6 +288,16 @@ pub fn render(d: &Derivation, f: Format) -> String {
     let conv = "Sums over repeated mode indices (j, k) are implied; i is the equation index. \
                 Equations read: mass + gyroscopic + damping + stiffness + stiffness correction = forcing.";
     let _ = writeln!(out, "{conv}\n");
+    if k.order > 1 {
+        let _ = writeln!(
+            out,
+            "Order {}: every term of total degree at most {} in the coordinates and their rates \
+             is kept. A term of degree 2 or 3 multiplies its factors in order, the first with \
+             index j, the next with k and l (highest time derivative first, so the kind names \
+             the first factor); terms are grouped by kind, then degree.\n",
+            k.order, k.order
+        );
+    }
     heading(&mut out, f, 2, "Kinematics");
     let vec = |v: &crate::sym::Vector| -> String {
         let comps: Vec<String> = (0..3)
@@ -285,13 +323,10 @@ pub fn render(d: &Derivation, f: Format) -> String {
             vec(&k.displacement),
         ),
         (
-            "velocity vP (first order)".to_string(),
-            vec(&k.velocity.truncate(1)),
+            degree_label("velocity vP", k.order),
+            vec(&k.velocity.truncate(u32::from(k.order))),
         ),
-        (
-            "acceleration aP (first order)".to_string(),
-            vec(&k.acceleration),
-        ),
+        (degree_label("acceleration aP", k.order), vec(&k.acceleration)),
     ];
     for (label, v) in &lines {
         match f {
@@ -388,6 +423,9 @@ fn canonical_term(names: &Names, t: &Term) -> String {
     }
     walk(&mut t.kernel.integrand, &map);
     if let Some(c) = &mut t.coordinate {
+        map(&mut c.field);
+    }
+    for c in &mut t.products {
         map(&mut c.field);
     }
     serde_json::to_string(&t).unwrap_or_default()

@@ -440,3 +440,22 @@ pub fn kernel(names: &Names, k: &Kernel, upper: &str, style: Style) -> String {
 pub fn coordinate(names: &Names, c: &CoordRef, style: Style) -> String {
     coord(names, &c.field, "j", c.order, style)
 }
+
+/// A term's coordinate factors in order, each with its kernel index (`j`,
+/// then `k`, `l`): `qdd_u2,j q_u2,k q_u2,l`.
+#[must_use]
+pub fn factors<'a>(
+    names: &Names,
+    cs: impl IntoIterator<Item = &'a CoordRef>,
+    style: Style,
+) -> String {
+    let sep = if style == Style::Latex { " \\, " } else { " " };
+    cs.into_iter()
+        .enumerate()
+        .map(|(n, c)| {
+            let index = Index::of_factor(n).map_or("?", Index::name);
+            coord(names, &c.field, index, c.order, style)
+        })
+        .collect::<Vec<_>>()
+        .join(sep)
+}
