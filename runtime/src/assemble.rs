@@ -78,8 +78,9 @@ pub enum AssembleError {
         /// Its value.
         value: f64,
     },
-    /// An output term multiplies more than two coordinate vectors.
-    #[error("an output term may multiply at most two coordinates, this one has {count}")]
+    /// A term multiplies more coordinate vectors than the evaluation has
+    /// indices for.
+    #[error("too many coordinate factors ({count}) for this kernel evaluation")]
     TooManyCoordinates {
         /// Number of coordinates in the term.
         count: usize,
@@ -324,71 +325,86 @@ impl<'a> KernelContext<'a> {
     }
 }
 
-/// Values over `(i, j, node)`, `ni`/`nj` being 1 where there is no dependence.
+/// The four mode indices of a kernel, in [`Index`] order.
+const AXES: usize = 4;
+
+fn axis(index: Index) -> usize {
+    match index {
+        Index::I => 0,
+        Index::J => 1,
+        Index::K => 2,
+        Index::L => 3,
+    }
+}
+
+/// Values over `(i, j, k, l, node)`, a dimension being 1 where there is no
+/// dependence on that index (broadcast).
 struct Tab {
-    ni: usize,
-    nj: usize,
+    dims: [usize; AXES],
     np: usize,
     data: Vec<f64>,
 }
 
+/// Every multi-index of `dims`, row-major (the last index fastest).
+fn multi_indices(dims: [usize; AXES]) -> impl Iterator<Item = [usize; AXES]> {
+    let total: usize = dims.iter().product();
+    (0..total).map(move |mut flat| {
+        let mut idx = [0; AXES];
+        for a in (0..AXES).rev() {
+            idx[a] = flat % dims[a];
+            flat /= dims[a];
+        }
+        idx
+    })
+}
+
 impl Tab {
-    fn at(&self, i: usize, j: usize) -> &[f64] {
-        let i = if self.ni == 1 { 0 } else { i };
-        let j = if self.nj == 1 { 0 } else { j };
-        let start = (i * self.nj + j) * self.np;
-        &self.data[start..start + self.np]
+    /// Position of `idx` (broadcast along singleton dimensions), in blocks.
+    fn block(&self, idx: [usize; AXES]) -> usize {
+        let mut b = 0;
+        for a in 0..AXES {
+            let i = if self.dims[a] == 1 { 0 } else { idx[a] };
+            b = b * self.dims[a] + i;
+        }
+        b
     }
 
-    /// Broadcast product with a `(ni, nj)` block of node values.
-    fn mul(&self, ni: usize, nj: usize, data: &[f64]) -> Tab {
-        let (rni, rnj) = (self.ni.max(ni), self.nj.max(nj));
-        let mut out = Vec::with_capacity(rni * rnj * self.np);
-        for i in 0..rni {
-            for j in 0..rnj {
-                let a = self.at(i, j);
-                let oi = if ni == 1 { 0 } else { i };
-                let oj = if nj == 1 { 0 } else { j };
-                let start = (oi * nj + oj) * self.np;
-                let b = &data[start..start + self.np];
-                out.extend(a.iter().zip(b).map(|(x, y)| x * y));
-            }
-        }
-        Tab {
-            ni: rni,
-            nj: rnj,
-            np: self.np,
-            data: out,
-        }
+    fn at(&self, idx: [usize; AXES]) -> &[f64] {
+        let start = self.block(idx) * self.np;
+        &self.data[start..start + self.np]
     }
 
     /// Broadcast product of two tables, reusing the buffer of `other` when
     /// its shape is already the result's (the common case: a small local
     /// factor times a large nested table), to avoid a fresh allocation.
     fn mul_tab(self, mut other: Tab) -> Tab {
-        if other.ni >= self.ni && other.nj >= self.nj {
+        let dims: [usize; AXES] = std::array::from_fn(|a| self.dims[a].max(other.dims[a]));
+        if dims == other.dims {
             let np = other.np;
-            for i in 0..other.ni {
-                for j in 0..other.nj {
-                    let a = self.at(i, j);
-                    let start = (i * other.nj + j) * np;
-                    for (o, x) in other.data[start..start + np].iter_mut().zip(a) {
-                        *o *= x;
-                    }
+            for (b, idx) in multi_indices(dims).enumerate() {
+                let a = self.at(idx);
+                for (o, x) in other.data[b * np..(b + 1) * np].iter_mut().zip(a) {
+                    *o *= x;
                 }
             }
             other
         } else {
-            self.mul(other.ni, other.nj, &other.data)
+            let mut data = Vec::with_capacity(dims.iter().product::<usize>() * self.np);
+            for idx in multi_indices(dims) {
+                data.extend(self.at(idx).iter().zip(other.at(idx)).map(|(x, y)| x * y));
+            }
+            Tab {
+                dims,
+                np: self.np,
+                data,
+            }
         }
     }
 }
 
-/// Row and column of one evaluation: field name and count per index.
-struct Axes<'s> {
-    row: Option<(&'s str, usize)>,
-    col: Option<(&'s str, usize)>,
-}
+/// The field and count each index runs over in one evaluation (`None`: the
+/// kernel has no such index here).
+struct Axes<'s>([Option<(&'s str, usize)>; AXES]);
 
 struct Walk {
     wave_number: usize,
@@ -420,13 +436,7 @@ fn validate(
                 max: fm.family.max_derivative(),
             });
         }
-        let axis = match m.index {
-            Index::I => axes.row,
-            Index::J => axes.col,
-            // Tensor kernels of terms with products are not evaluated here.
-            Index::K | Index::L => None,
-        };
-        match axis {
+        match axes.0[axis(m.index)] {
             Some((f, _)) if f == m.field => {}
             other => {
                 return Err(AssembleError::IndexMismatch {
@@ -465,8 +475,7 @@ fn local(
     abs: bool,
 ) -> Tab {
     let mut tab = Tab {
-        ni: 1,
-        nj: 1,
+        dims: [1; AXES],
         np: xs.len(),
         data: xs
             .iter()
@@ -478,18 +487,18 @@ fn local(
     };
     for m in &integrand.modes {
         let table = ctx.mode_table(&m.field, m.derivative, xs, grid);
-        let table: std::borrow::Cow<'_, [f64]> = if abs {
-            table.iter().map(|v| v.abs()).collect::<Vec<_>>().into()
+        let data = if abs {
+            table.iter().map(|v| v.abs()).collect::<Vec<_>>()
         } else {
-            table.as_slice().into()
+            table.as_slice().to_vec()
         };
-        let (ni, nj) = match m.index {
-            Index::I => (axes.row.map_or(1, |r| r.1), 1),
-            Index::J => (1, axes.col.map_or(1, |c| c.1)),
-            // Refused by `validate`.
-            Index::K | Index::L => (1, 1),
-        };
-        tab = tab.mul(ni, nj, &table);
+        let mut dims = [1; AXES];
+        dims[axis(m.index)] = axes.0[axis(m.index)].map_or(1, |a| a.1);
+        tab = tab.mul_tab(Tab {
+            dims,
+            np: xs.len(),
+            data,
+        });
     }
     tab
 }
@@ -514,9 +523,9 @@ fn on_grid(
     tab
 }
 
-/// `(ni, nj)` totals `sum_p w_p tab[i, j, p]` and the matching magnitude.
+/// Totals `sum_p w_p tab[.., p]` per multi-index and the matching magnitude.
 fn totals(tab: &Tab, grid: &CompositeGrid, abs_weights: bool) -> Tab {
-    let mut data = Vec::with_capacity(tab.ni * tab.nj);
+    let mut data = Vec::with_capacity(tab.data.len() / tab.np.max(1));
     for chunk in tab.data.chunks(tab.np.max(1)) {
         data.push(if abs_weights {
             grid.weights()
@@ -529,8 +538,7 @@ fn totals(tab: &Tab, grid: &CompositeGrid, abs_weights: bool) -> Tab {
         });
     }
     Tab {
-        ni: tab.ni,
-        nj: tab.nj,
+        dims: tab.dims,
         np: 1,
         data,
     }
@@ -556,23 +564,40 @@ fn at_point(
     tab
 }
 
-fn to_values(tab: &Tab, rows: usize, cols: usize) -> Vec<f64> {
-    // Column-major, as nalgebra stores matrices.
-    let mut v = Vec::with_capacity(rows * cols);
-    for j in 0..cols {
-        for i in 0..rows {
-            v.push(tab.at(i, j)[0]);
+/// The full-size values of a table of single values, row-major over the
+/// axes' counts (broadcast where the kernel does not depend on an index).
+fn to_values(tab: &Tab, dims: [usize; AXES]) -> Vec<f64> {
+    multi_indices(dims).map(|idx| tab.at(idx)[0]).collect()
+}
+
+/// A kernel's values over its indices, row-major: `dims[a]` is the count of
+/// the field index `a` (`I`, `J`, `K`, `L`) runs over, 1 where it runs over
+/// nothing.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KernelTensor {
+    /// Extent of each index `I`, `J`, `K`, `L`.
+    pub dims: [usize; 4],
+    /// Values, row-major (`L` fastest).
+    pub data: Vec<f64>,
+}
+
+impl KernelTensor {
+    /// The value at `(i, j, k, l)`.
+    #[must_use]
+    pub fn get(&self, idx: [usize; 4]) -> f64 {
+        let mut b = 0;
+        for a in 0..AXES {
+            b = b * self.dims[a] + idx[a];
         }
+        self.data[b]
     }
-    v
 }
 
 fn evaluate(
     kernel: &Kernel,
-    row: Option<&str>,
-    col: Option<&str>,
+    fields: [Option<&str>; AXES],
     ctx: &KernelContext<'_>,
-) -> Result<DMatrix<f64>, AssembleError> {
+) -> Result<KernelTensor, AssembleError> {
     let count = |f: &str| {
         ctx.field(f)
             .map(|m| m.count)
@@ -580,19 +605,22 @@ fn evaluate(
                 field: f.to_owned(),
             })
     };
-    let axes = Axes {
-        row: row.map(|f| count(f).map(|c| (f, c))).transpose()?,
-        col: col.map(|f| count(f).map(|c| (f, c))).transpose()?,
-    };
-    let rows = axes.row.map_or(1, |r| r.1);
-    let cols = axes.col.map_or(1, |c| c.1);
+    let mut axes = Axes([None; AXES]);
+    for a in 0..AXES {
+        axes.0[a] = fields[a].map(|f| count(f).map(|c| (f, c))).transpose()?;
+    }
+    let dims: [usize; AXES] = std::array::from_fn(|a| axes.0[a].map_or(1, |r| r.1));
+    let len: usize = dims.iter().product();
     let mut walk = Walk {
         wave_number: 0,
         nested: false,
     };
     validate(&kernel.integrand, &axes, ctx, 0, &mut walk)?;
-    if rows == 0 || cols == 0 {
-        return Ok(DMatrix::zeros(rows, cols));
+    if len == 0 {
+        return Ok(KernelTensor {
+            dims,
+            data: Vec::new(),
+        });
     }
     let options = *ctx.options();
     let mut start = panels_for_modes(walk.wave_number, &options);
@@ -602,7 +630,7 @@ fn evaluate(
         start *= 2;
     }
     let integrand = &kernel.integrand;
-    let values = match &kernel.domain {
+    let data = match &kernel.domain {
         Domain::Integral => {
             let c = converge::<AssembleError>(0.0, ctx.upper(), start, &options, |grid| {
                 let tab = on_grid(integrand, grid, &axes, ctx, false);
@@ -613,7 +641,7 @@ fn evaluate(
                 // accuracy (and it costs no second pass).
                 let magnitude = totals(&tab, grid, true);
                 let scale = magnitude.data.iter().copied().fold(0.0, f64::max);
-                Ok((to_values(&value, rows, cols), scale))
+                Ok((to_values(&value, dims), scale))
             })?;
             c.value
         }
@@ -629,22 +657,48 @@ fn evaluate(
                     let tab = at_point(integrand, at, Some(grid), &axes, ctx, false);
                     let magnitude = at_point(integrand, at, Some(grid), &axes, ctx, true);
                     let scale = magnitude.data.iter().copied().fold(0.0, f64::max);
-                    Ok((to_values(&tab, rows, cols), scale))
+                    Ok((to_values(&tab, dims), scale))
                 })?
                 .value
             } else if walk.nested {
                 // Every nested integral over 0..0 vanishes.
-                vec![0.0; rows * cols]
+                vec![0.0; len]
             } else {
-                to_values(
-                    &at_point(integrand, at, None, &axes, ctx, false),
-                    rows,
-                    cols,
-                )
+                to_values(&at_point(integrand, at, None, &axes, ctx, false), dims)
             }
         }
     };
-    Ok(DMatrix::from_vec(rows, cols, values))
+    Ok(KernelTensor { dims, data })
+}
+
+/// `rows x cols` column-major matrix from a tensor over `I` and `J` only.
+fn matrix_of(t: &KernelTensor) -> DMatrix<f64> {
+    DMatrix::from_row_slice(t.dims[0], t.dims[1], &t.data)
+}
+
+/// The numeric tensor of a term's kernel: index `I` over `row_field`, `J`,
+/// `K`, `L` over the term's coordinate factors ([`crate::ir::Term::factors`])
+/// in order; missing ones have extent 1.
+///
+/// # Errors
+/// See [`AssembleError`].
+pub fn kernel_tensor(
+    kernel: &Kernel,
+    row_field: Option<&str>,
+    factor_fields: &[&str],
+    ctx: &KernelContext<'_>,
+) -> Result<KernelTensor, AssembleError> {
+    if factor_fields.len() > AXES - 1 {
+        return Err(AssembleError::TooManyCoordinates {
+            count: factor_fields.len(),
+        });
+    }
+    let mut fields = [None; AXES];
+    fields[0] = row_field;
+    for (a, f) in factor_fields.iter().enumerate() {
+        fields[a + 1] = Some(*f);
+    }
+    evaluate(kernel, fields, ctx)
 }
 
 /// The numeric matrix of a term's kernel: `rows = count(row_field)` (index
@@ -661,7 +715,11 @@ pub fn kernel_matrix(
     col_field: Option<&str>,
     ctx: &KernelContext<'_>,
 ) -> Result<DMatrix<f64>, AssembleError> {
-    evaluate(kernel, Some(row_field), col_field, ctx)
+    Ok(matrix_of(&evaluate(
+        kernel,
+        [Some(row_field), col_field, None, None],
+        ctx,
+    )?))
 }
 
 /// A kernel without mode indices, as a number.
@@ -669,7 +727,7 @@ pub fn kernel_matrix(
 /// # Errors
 /// See [`AssembleError`]; a mode factor is an [`AssembleError::IndexMismatch`].
 pub fn kernel_scalar(kernel: &Kernel, ctx: &KernelContext<'_>) -> Result<f64, AssembleError> {
-    Ok(evaluate(kernel, None, None, ctx)?[(0, 0)])
+    Ok(evaluate(kernel, [None; AXES], ctx)?.data[0])
 }
 
 /// An output term's kernel: `1 x 1` with no coordinate, `count_a x 1` with
@@ -683,9 +741,39 @@ pub fn output_term_matrix(
     ctx: &KernelContext<'_>,
 ) -> Result<DMatrix<f64>, AssembleError> {
     match term.coordinates.as_slice() {
-        [] => evaluate(&term.kernel, None, None, ctx),
-        [a] => evaluate(&term.kernel, Some(&a.field), None, ctx),
-        [a, b] => evaluate(&term.kernel, Some(&a.field), Some(&b.field), ctx),
+        [] => Ok(matrix_of(&evaluate(&term.kernel, [None; AXES], ctx)?)),
+        [a] => Ok(matrix_of(&evaluate(
+            &term.kernel,
+            [Some(&a.field), None, None, None],
+            ctx,
+        )?)),
+        [a, b] => Ok(matrix_of(&evaluate(
+            &term.kernel,
+            [Some(&a.field), Some(&b.field), None, None],
+            ctx,
+        )?)),
         more => Err(AssembleError::TooManyCoordinates { count: more.len() }),
     }
+}
+
+/// An output term's kernel as a tensor: index `I` over the first coordinate's
+/// field, `J`, `K`, `L` over the next ones (up to four coordinates: a
+/// higher-order model's foreshortening).
+///
+/// # Errors
+/// See [`AssembleError`].
+pub fn output_term_tensor(
+    term: &OutputTerm,
+    ctx: &KernelContext<'_>,
+) -> Result<KernelTensor, AssembleError> {
+    if term.coordinates.len() > AXES {
+        return Err(AssembleError::TooManyCoordinates {
+            count: term.coordinates.len(),
+        });
+    }
+    let mut fields = [None; AXES];
+    for (a, c) in term.coordinates.iter().enumerate() {
+        fields[a] = Some(c.field.as_str());
+    }
+    evaluate(&term.kernel, fields, ctx)
 }
