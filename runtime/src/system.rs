@@ -20,9 +20,24 @@ where
     /// `dy = f(t, y)`, with no heap allocation for fixed-size states.
     fn rhs_inplace(&self, t: f64, y: &OVector<f64, Self::Dim>, dy: &mut OVector<f64, Self::Dim>);
 
-    /// `jac = df/dy (t)`. The systems are linear in `y`, so this does not
-    /// depend on `y`: `[[0, I], [-M^-1 K(t), -M^-1 G(t)]]`.
+    /// `jac = df/dy (t)` of a linear system, which does not depend on `y`:
+    /// `[[0, I], [-M^-1 K(t), -M^-1 G(t)]]`. A nonlinear system (a
+    /// higher-order model, a free rigid speed) writes its Jacobian at `y = 0`
+    /// here and the true one in [`FirstOrderSystem::jacobian_at_inplace`].
     fn jacobian_inplace(&self, t: f64, jac: &mut OMatrix<f64, Self::Dim, Self::Dim>);
+
+    /// `jac = df/dy (t, y)`: what implicit methods call. The default, right
+    /// for every affine system, ignores `y`; a system whose
+    /// [`FirstOrderSystem::is_affine`] is false must override it.
+    fn jacobian_at_inplace(
+        &self,
+        t: f64,
+        y: &OVector<f64, Self::Dim>,
+        jac: &mut OMatrix<f64, Self::Dim, Self::Dim>,
+    ) {
+        let _ = y;
+        self.jacobian_inplace(t, jac);
+    }
 
     /// Whether `f` is independent of `t` (constant motion): the integrators may
     /// then precompute or propagate exactly.
