@@ -1484,7 +1484,11 @@ output_every = 0.1
 "#;
 
     fn with_order(line: &str, model: &str) -> Result<Scene, SceneError> {
-        let text = GOOD.replacen("model = \"hdv\"", &format!("model = \"{model}\"\n{line}"), 1);
+        let text = GOOD.replacen(
+            "model = \"hdv\"",
+            &format!("model = \"{model}\"\n{line}"),
+            1,
+        );
         assert_ne!(text, GOOD, "the model line is in the scene");
         Scene::parse(&text, "order.toml", Path::new("."))
     }

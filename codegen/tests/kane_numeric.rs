@@ -1,7 +1,8 @@
-//! An independent check of the symbolic derivation: the derived, linearized
-//! equations are evaluated numerically (kernels by the runtime's
-//! quadrature) and compared with a direct numerical evaluation of Kane's
-//! equations for the same beam:
+//! An independent check of the symbolic derivation: the derived equations
+//! (to order 1, and to order 3 for HDV) are evaluated numerically (kernels
+//! by the runtime's quadrature, as tensors over the indices `i, j, k, l`)
+//! and compared with a direct numerical evaluation of Kane's equations for
+//! the same beam:
 //!
 //! `R_i = int rho (dvP/dqdot_i) . aP dx + m_tip (dvP/dqdot_i . aP)(L) + dU/dq_i`
 //!
@@ -10,18 +11,28 @@
 //! `aP = aO + dw x (r + u) + w x (w x (r + u)) + 2 w x dA(u)/dt + dA2(u)/dt2`),
 //! the partial velocities by differencing `vP` in the generalized speeds,
 //! and `dU/dq` by differencing the strain energy. Nothing of the symbolic
-//! engine is used on this side.
+//! engine is used on this side. For HDV the direct side writes, from the
+//! physics (`docs/higher-order.md`), the foreshortening of an inextensible
+//! centreline to degree 4, `u1 = s - int (a/2 + a^2/8)` with
+//! `a = u2'^2 + u3'^2`, and the bending energy from the curvature to degree
+//! 4 (`kappa_z^2 = u2''^2 (1 + u2'^2) + c`, `kappa_y^2 = u3''^2 (1 + u3'^2)
+//! + c`, `c = u2' u2'' u3' u3''`); [`series_match_the_closed_forms`] checks
+//! these series against the closed forms they expand.
 //!
-//! `R` is a polynomial of degree at most 3 in a scaling `e` of
-//! `(q, qdot, qddot)`, so its linear part is extracted exactly (up to
-//! round-off) by the 4-point stencil `[8(R(e)-R(-e)) - (R(2e)-R(-2e))]/(12e)`,
-//! and its value at zero is the (exact-in-motion) forcing.
+//! `R` is a polynomial of degree at most 7 in a scaling `e` of
+//! `(q, qdot, qddot)` (partial velocity of degree 3 times acceleration of
+//! degree 4), so its coefficients are extracted exactly (up to round-off)
+//! by interpolating 8 samples at Chebyshev nodes; the equations of order `K`
+//! must equal the sum of the coefficients of degree `<= K` at `e = 1`. The
+//! strain energy (degree 4 in `q`) is differenced by the 4-point stencil
+//! `[8(U(h)-U(-h)) - (U(2h)-U(-2h))]/(12h)`, exact for degree 4.
 //!
-//! Tolerance: 1e-9 relative to the largest contribution in the row (the
-//! issue's figure); both sides integrate to ~1e-13.
+//! Tolerance: 1e-9 relative to the largest coefficient in the row (the
+//! issue's figure); both sides integrate to ~1e-13, and the interpolation
+//! loses about three digits more.
 
 use kanegen::ir::{DerivedSystem, TermKind};
-use kanegen_runtime::assemble::{KernelContext, kernel_matrix};
+use kanegen_runtime::assemble::{KernelContext, kernel_tensor};
 use kanegen_runtime::modes::{ModeFamily, family_by_name};
 use kanegen_runtime::quadrature::CompositeGrid;
 use std::collections::BTreeMap;
@@ -43,6 +54,8 @@ struct Variant {
     hdv: bool,
     hub: f64,
     tip_mass: f64,
+    /// The order of the derived equations compared.
+    order: u8,
 }
 
 const L: f64 = 10.0;
@@ -145,19 +158,25 @@ impl Beam {
             }
         }
         if v.hdv {
-            // u1 = s - 1/2 int (u2'^2 + u3'^2): its rates by the chain rule.
+            // u1 = s - int g, g = a/2 + a^2/8, a = u2'^2 + u3'^2: its rates
+            // by the chain rule, g' = (1/2 + a/4) a', g'' = (1/2 + a/4) a''
+            // + a'^2/4.
             let mut g = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
             for (k, &x) in self.grid.nodes().iter().enumerate() {
+                let (mut a, mut da, mut dda) = (0.0, 0.0, 0.0);
                 for f in 1..3 {
-                    let (a, b, c) = (
+                    let (p, b, c) = (
                         self.field(f, &st.q[f], x, 1),
                         self.field(f, &st.qd[f], x, 1),
                         self.field(f, &st.qdd[f], x, 1),
                     );
-                    g[0][k] += 0.5 * a * a;
-                    g[1][k] += a * b;
-                    g[2][k] += b * b + a * c;
+                    a += p * p;
+                    da += 2.0 * p * b;
+                    dda += 2.0 * (b * b + p * c);
                 }
+                g[0][k] = foreshortening(a);
+                g[1][k] = (0.5 + a / 4.0) * da;
+                g[2][k] = (0.5 + a / 4.0) * dda + da * da / 4.0;
             }
             for order in 0..3 {
                 let mut cum = vec![0.0; n];
@@ -171,12 +190,17 @@ impl Beam {
         out
     }
 
-    fn strain_energy(&self, st: &State) -> f64 {
+    fn strain_energy(&self, v: Variant, st: &State) -> f64 {
         self.grid.integrate(|x| {
             let s1 = self.field(0, &st.q[0], x, 1);
-            let b2 = self.field(1, &st.q[1], x, 2);
-            let b3 = self.field(2, &st.q[2], x, 2);
-            0.5 * (EA * s1 * s1 + EIZZ * b2 * b2 + EIYY * b3 * b3)
+            let (d2, b2) = (self.field(1, &st.q[1], x, 1), self.field(1, &st.q[1], x, 2));
+            let (d3, b3) = (self.field(2, &st.q[2], x, 1), self.field(2, &st.q[2], x, 2));
+            if v.hdv {
+                let (kz, ky) = curvatures_squared(d2, b2, d3, b3);
+                0.5 * (EA * s1 * s1 + EIZZ * kz + EIYY * ky)
+            } else {
+                0.5 * (EA * s1 * s1 + EIZZ * b2 * b2 + EIYY * b3 * b3)
+            }
         })
     }
 
@@ -217,13 +241,14 @@ impl Beam {
                     }
                 }
                 let inertia = self.grid.integrate_values(&integrand) + tip;
-                // dU/dq by a central difference (U is quadratic: exact).
-                let h = 1e-3;
-                let mut up = st.scaled(1.0);
-                up.q[f][i] += h;
-                let mut dn = st.scaled(1.0);
-                dn.q[f][i] -= h;
-                let elastic = (self.strain_energy(&up) - self.strain_energy(&dn)) / (2.0 * h);
+                // dU/dq by the 4-point stencil (U has degree 4: exact).
+                let h = 1e-2;
+                let at = |dq: f64| {
+                    let mut b = st.scaled(1.0);
+                    b.q[f][i] += dq;
+                    self.strain_energy(v, &b)
+                };
+                let elastic = (8.0 * (at(h) - at(-h)) - (at(2.0 * h) - at(-2.0 * h))) / (12.0 * h);
                 out[f].push(inertia + elastic);
             }
         }
@@ -231,7 +256,8 @@ impl Beam {
     }
 }
 
-/// The derived equations' left-hand side minus right-hand side.
+/// The derived equations' left-hand side minus right-hand side: every term
+/// `motion * sum_{j,k,l} kernel[i,j,k,l] c_j p_k p_l` over its factors.
 fn derived_residual(
     sys: &DerivedSystem,
     ctx: &KernelContext<'_>,
@@ -256,41 +282,98 @@ fn derived_residual(
         }
         for t in &eq.terms {
             let mf = t.motion.eval(&values);
-            match &t.coordinate {
-                None => {
-                    let k = kernel_matrix(&t.kernel, &eq.field, None, ctx).unwrap();
-                    for i in 0..rows {
-                        r[i] -= mf * k[(i, 0)];
-                    }
-                }
-                Some(c) => {
+            let factors: Vec<&kanegen::ir::CoordRef> = t.factors().collect();
+            if factors
+                .iter()
+                .any(|c| ctx.field(&c.field).map_or(0, |f| f.count) == 0)
+            {
+                continue;
+            }
+            let names: Vec<&str> = factors.iter().map(|c| c.field.as_str()).collect();
+            let k = kernel_tensor(&t.kernel, Some(&eq.field), &names, ctx).unwrap();
+            // The state vector of each factor, padded to four axes with [1].
+            let one = vec![1.0];
+            let mut z: Vec<&Vec<f64>> = factors
+                .iter()
+                .map(|c| {
                     let b = fidx(&c.field);
-                    let cols = ctx.field(&c.field).map_or(0, |f| f.count);
-                    if cols == 0 {
-                        continue;
-                    }
-                    let k = kernel_matrix(&t.kernel, &eq.field, Some(&c.field), ctx).unwrap();
-                    let z = match c.order {
+                    match c.order {
                         0 => &st.q[b],
                         1 => &st.qd[b],
                         _ => &st.qdd[b],
-                    };
-                    for i in 0..rows {
-                        for j in 0..cols {
-                            r[i] += mf * k[(i, j)] * z[j];
+                    }
+                })
+                .collect();
+            while z.len() < 3 {
+                z.push(&one);
+            }
+            let sign = if factors.is_empty() { -1.0 } else { 1.0 };
+            for i in 0..rows {
+                let mut acc = 0.0;
+                for (j, zj) in z[0].iter().enumerate() {
+                    for (kk, zk) in z[1].iter().enumerate() {
+                        for (l, zl) in z[2].iter().enumerate() {
+                            acc += k.get([i, j, kk, l]) * zj * zk * zl;
                         }
                     }
                 }
+                r[i] += sign * mf * acc;
             }
-            assert!(t.kind != TermKind::Mass || t.motion.is_constant());
+            assert!(
+                t.kind != TermKind::Mass || t.motion.is_constant() || t.degree() > 1,
+                "a linear mass term is constant"
+            );
         }
         out[a] = r;
     }
     out
 }
 
+/// `a/2 + a^2/8`: the foreshortening integrand to degree 4 (`a` = the
+/// squared slope), from `1 - sqrt(1 - a) = a/2 + a^2/8 + a^3/16 + ...`.
+fn foreshortening(a: f64) -> f64 {
+    a / 2.0 + a * a / 8.0
+}
+
+/// The squared curvatures to degree 4, `(kappa_z^2, kappa_y^2)`, from the
+/// slopes and second derivatives of u2 and u3 (see the module docs).
+fn curvatures_squared(d2: f64, b2: f64, d3: f64, b3: f64) -> (f64, f64) {
+    let c = d2 * b2 * d3 * b3;
+    (b2 * b2 * (1.0 + d2 * d2) + c, b3 * b3 * (1.0 + d3 * d3) + c)
+}
+
+/// Coefficients `c_0..c_7` of the degree-7 polynomial through the samples
+/// `(e_k, y_k)` (Gaussian elimination with partial pivoting on the
+/// Vandermonde system: 8 unknowns, written out rather than pulling in a
+/// linear-algebra crate for one solve).
+fn poly_coefficients(e: &[f64; 8], y: &[f64; 8]) -> [f64; 8] {
+    let mut a = [[0.0; 9]; 8];
+    for r in 0..8 {
+        for c in 0..8 {
+            a[r][c] = e[r].powi(c as i32);
+        }
+        a[r][8] = y[r];
+    }
+    for col in 0..8 {
+        let p = (col..8)
+            .max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))
+            .unwrap();
+        a.swap(col, p);
+        for r in 0..8 {
+            if r != col {
+                let f = a[r][col] / a[col][col];
+                for c in col..9 {
+                    a[r][c] -= f * a[col][c];
+                }
+            }
+        }
+    }
+    std::array::from_fn(|r| a[r][8] / a[r][r])
+}
+
 fn run(v: Variant, counts: [usize; 3], seed: u64) {
-    let d = kanegen::derive_source(&source(v), "variant").unwrap_or_else(|e| panic!("{e}"));
+    let d = kanegen::derive_source_order(&source(v), "variant", v.order)
+        .unwrap_or_else(|e| panic!("{e}"));
     let sys = &d.system;
     let fields: [&str; 3] = [
         &sys.fields[0].name,
@@ -345,26 +428,120 @@ fn run(v: Variant, counts: [usize; 3], seed: u64) {
         qd: vecs(0.1),
         qdd: vecs(0.3),
     };
-    // Linear part by the exact 4-point stencil, plus the value at zero.
-    let e = 0.5;
-    let r = |s: f64| beam.residual(v, &m, &st.scaled(s));
-    let (rp1, rm1, rp2, rm2, r0) = (r(e), r(-e), r(2.0 * e), r(-2.0 * e), r(0.0));
+    // The residual's coefficients in the scaling e, from 8 Chebyshev nodes.
+    let nodes: [f64; 8] =
+        std::array::from_fn(|k| (std::f64::consts::PI * (2 * k + 1) as f64 / 16.0).cos());
+    let samples: Vec<[Vec<f64>; 3]> = nodes
+        .iter()
+        .map(|&e| beam.residual(v, &m, &st.scaled(e)))
+        .collect();
     let derived = derived_residual(sys, &ctx, &m, &st, &fields);
+    let mut compared_nonlinear = false;
     for f in 0..3 {
         for i in 0..counts[f] {
-            let lin = (8.0 * (rp1[f][i] - rm1[f][i]) - (rp2[f][i] - rm2[f][i])) / (12.0 * e);
-            let direct = r0[f][i] + lin;
-            let scale = r0[f][i].abs().max(lin.abs()).max(1e-300);
+            let y: [f64; 8] = std::array::from_fn(|k| samples[k][f][i]);
+            let c = poly_coefficients(&nodes, &y);
+            let direct: f64 = c[..=usize::from(v.order)].iter().sum();
+            let scale = c[..=usize::from(v.order)]
+                .iter()
+                .fold(1e-300_f64, |s, x| s.max(x.abs()));
+            compared_nonlinear |= v.order > 1 && c[3].abs() > 1e-6 * scale;
             let rel = (derived[f][i] - direct).abs() / scale;
             assert!(
                 rel < 1e-9,
-                "field {} row {i}: derived {} vs direct {} (relative {rel:e})",
+                "order {}: field {} row {i}: derived {} vs direct {} (relative {rel:e}; \
+                 coefficients {c:?})",
+                v.order,
                 fields[f],
                 derived[f][i],
                 direct
             );
         }
     }
+    assert!(
+        v.order == 1 || compared_nonlinear,
+        "the cubic part must be present for the comparison to mean anything"
+    );
+}
+
+/// The series the direct side uses against the closed forms they expand:
+/// `1 - sqrt(1 - a)` for the foreshortening, and for the curvature the
+/// planar `u'' / sqrt(1 - u'^2)` and the total
+/// `u2''^2 + u3''^2 + (u2' u2'' + u3' u3'')^2 / (1 - a)` (the squared
+/// curvature of an inextensible centreline in arc length). Each residual is
+/// of degree 6 (relative degree 2 beyond the kept terms): at slopes of 1e-2
+/// it must be below a few 1e-12 of the leading term.
+#[test]
+fn series_match_the_closed_forms() {
+    let (d2, b2, d3, b3) = (1.1e-2, 0.7, -0.9e-2, 0.4);
+    let a: f64 = d2 * d2 + d3 * d3;
+    let exact = 1.0 - (1.0 - a).sqrt();
+    // The first neglected term is a^3/16: the difference is that, to 1 %.
+    let next = a.powi(3) / 16.0;
+    assert!(
+        ((exact - foreshortening(a)) / next - 1.0).abs() < 1e-2,
+        "{} vs {next}",
+        exact - foreshortening(a)
+    );
+    let (kz, _) = curvatures_squared(d2, b2, 0.0, 0.0);
+    let planar = b2 * b2 / (1.0 - d2 * d2);
+    assert!(
+        (kz - planar).abs() < 2.0 * b2 * b2 * d2.powi(4),
+        "{kz} vs {planar}"
+    );
+    let (kz, ky) = curvatures_squared(d2, b2, d3, b3);
+    let total = b2 * b2 + b3 * b3 + (d2 * b2 + d3 * b3).powi(2) / (1.0 - a);
+    assert!(
+        (kz + ky - total).abs() < 2.0 * (b2 * b2 + b3 * b3) * a * a,
+        "{} vs {total}",
+        kz + ky
+    );
+    // The degree-4 correction itself is resolved: dropping it (the order-1
+    // energy) misses the planar curvature by far more than the series does.
+    let (kz_planar, _) = curvatures_squared(d2, b2, 0.0, 0.0);
+    assert!((b2 * b2 - planar).abs() > 1e3 * (kz_planar - planar).abs());
+}
+
+#[test]
+fn hdv_order_3_matches_direct_kane_evaluation() {
+    run(
+        Variant {
+            hdv: true,
+            hub: 0.0,
+            tip_mass: 0.0,
+            order: 3,
+        },
+        [2, 3, 2],
+        6,
+    );
+}
+
+#[test]
+fn hdv_order_2_with_hub_and_tip_mass_matches_direct_kane_evaluation() {
+    run(
+        Variant {
+            hdv: true,
+            hub: 1.5,
+            tip_mass: 0.4,
+            order: 2,
+        },
+        [1, 2, 2],
+        7,
+    );
+}
+
+#[test]
+fn hdv_order_3_with_hub_and_tip_mass_matches_direct_kane_evaluation() {
+    run(
+        Variant {
+            hdv: true,
+            hub: 1.5,
+            tip_mass: 0.4,
+            order: 3,
+        },
+        [1, 2, 2],
+        8,
+    );
 }
 
 #[test]
@@ -374,6 +551,7 @@ fn cl_matches_direct_kane_evaluation() {
             hdv: false,
             hub: 0.0,
             tip_mass: 0.0,
+            order: 1,
         },
         [2, 3, 2],
         1,
@@ -387,6 +565,7 @@ fn hdv_matches_direct_kane_evaluation() {
             hdv: true,
             hub: 0.0,
             tip_mass: 0.0,
+            order: 1,
         },
         [2, 3, 2],
         2,
@@ -400,6 +579,7 @@ fn hdv_with_hub_offset_matches_direct_kane_evaluation() {
             hdv: true,
             hub: 1.5,
             tip_mass: 0.0,
+            order: 1,
         },
         [1, 3, 2],
         3,
@@ -413,6 +593,7 @@ fn hdv_with_tip_mass_matches_direct_kane_evaluation() {
             hdv: true,
             hub: 0.0,
             tip_mass: 0.7,
+            order: 1,
         },
         [2, 2, 2],
         4,
@@ -426,6 +607,7 @@ fn cl_with_hub_and_tip_mass_matches_direct_kane_evaluation() {
             hdv: false,
             hub: 2.0,
             tip_mass: 0.3,
+            order: 1,
         },
         [2, 2, 1],
         5,

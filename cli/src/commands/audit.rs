@@ -58,9 +58,7 @@ pub fn run(
         ));
     }
     let loaded = scene.map(Scene::load).transpose()?;
-    let order = order
-        .or(loaded.as_ref().map(Scene::order))
-        .unwrap_or(1);
+    let order = order.or(loaded.as_ref().map(Scene::order)).unwrap_or(1);
     let a = engine::derivation_order(model, order)?;
     let mut out = match diff {
         Some(other) => {

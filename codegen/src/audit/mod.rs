@@ -326,7 +326,10 @@ pub fn render(d: &Derivation, f: Format) -> String {
             degree_label("velocity vP", k.order),
             vec(&k.velocity.truncate(u32::from(k.order))),
         ),
-        (degree_label("acceleration aP", k.order), vec(&k.acceleration)),
+        (
+            degree_label("acceleration aP", k.order),
+            vec(&k.acceleration),
+        ),
     ];
     for (label, v) in &lines {
         match f {
