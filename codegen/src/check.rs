@@ -165,7 +165,9 @@ pub fn check_order(model: &Model, order: u8) -> Result<(), Diagnostic> {
         model.name.text
     );
     let help = format!(
-        "equations of order {order} need the kinematics and the strain energy exact to degree {}          in the deformation; make them so and declare it with `accurate_to order {order};`,          or ask for order {declared}",
+        "equations of order {order} need the kinematics and the strain energy exact to degree {} \
+         in the deformation; make them so and declare it with `accurate_to order {order};`, \
+         or ask for order {declared}",
         u32::from(order) + 1
     );
     Err(match &model.accuracy {
