@@ -88,6 +88,23 @@ pub enum FrequencyError {
     /// A steady motion names a signal the system does not have.
     #[error(transparent)]
     UnknownSignal(#[from] UnknownSignal),
+    /// The system has terms with products of state variables (a model of
+    /// `order` > 1): its small vibrations are about a deformed equilibrium
+    /// this analysis does not compute, and about the undeformed state they
+    /// are the order-1 model's.
+    #[error(
+        "the model has order {order} (term {term} of equation family {equation} has degree {degree} in the state): frequencies are an analysis of the linearized model; analyze it at order 1 (its linearization about the undeformed state is the order-1 model)"
+    )]
+    Nonlinear {
+        /// The model's order (the highest degree kept).
+        order: usize,
+        /// Equation family of the first product term.
+        equation: usize,
+        /// Its index.
+        term: usize,
+        /// Its degree.
+        degree: usize,
+    },
 }
 
 /// A steady motion: frozen values and rates of named signals, every signal
@@ -532,6 +549,15 @@ impl SteadyModel {
         sys: &GenericSystem<M>,
         constants: BTreeMap<String, f64>,
     ) -> Result<SteadyModel, FrequencyError> {
+        let products = sys.product_terms();
+        if let Some(first) = products.first() {
+            return Err(FrequencyError::Nonlinear {
+                order: products.iter().map(|p| p.factors.len()).max().unwrap_or(1),
+                equation: first.equation,
+                term: first.term,
+                degree: first.factors.len(),
+            });
+        }
         SteadyModel::from_parts(
             sys.coordinate_layout().to_vec(),
             sys.term_matrices(),

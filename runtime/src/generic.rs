@@ -15,7 +15,10 @@
 //! skipping fields with zero modes (terms that multiply them, and equation
 //! families they own, are dropped), and the state is `y = [q; qdot]`.
 
-use crate::assemble::{AssembleError, KernelContext, kernel_matrix, output_term_matrix};
+use crate::assemble::{
+    AssembleError, KernelContext, KernelTensor, kernel_matrix, kernel_tensor, output_term_matrix,
+    output_term_tensor,
+};
 use crate::ir::{CoordRef, DerivedSystem, MotionPoly, TermKind};
 use crate::modes::{ModeFamily, family_by_name};
 use crate::motion::{MotionSource, UnknownSignal};
@@ -27,8 +30,10 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex, OnceLock};
 
 pub mod damping;
+pub mod poly;
 pub mod separate;
 mod structured;
+use poly::{Poly, PolyScratch, ProductTerm, StateFactor};
 use structured::{Builder, Slot, Structured};
 
 /// Signal counts up to this keep the right-hand side's motion values on the
@@ -116,6 +121,33 @@ pub enum GenericError {
         /// What is wrong.
         message: String,
     },
+    /// A consumer that handles only linear terms met a term with products
+    /// of state variables (a higher-order model's term).
+    #[error(
+        "term {term} of equation family {equation} has degree {degree} in the state (a model of `order` > 1): {consumer} handles only linear terms"
+    )]
+    ProductTerm {
+        /// Equation family index.
+        equation: usize,
+        /// Term index.
+        term: usize,
+        /// The term's degree in the coordinates.
+        degree: usize,
+        /// What refused it.
+        consumer: &'static str,
+    },
+    /// A consumer that handles only outputs of degree <= 2 met a longer one.
+    #[error(
+        "output `{output}` has a term of degree {degree} in the coordinates (a model of `order` > 1): {consumer} handles outputs of degree up to 2"
+    )]
+    OutputDegree {
+        /// The output's name.
+        output: String,
+        /// The term's degree.
+        degree: usize,
+        /// What refused it.
+        consumer: &'static str,
+    },
     /// The mass matrix is singular or numerically so.
     #[error("the mass matrix is singular or ill-conditioned (pivot ratio {ratio:e})")]
     SingularMass {
@@ -176,6 +208,39 @@ pub struct TermMatrix {
     pub motion: MotionPoly,
     /// `count(row) x count(col)`, or `count(row) x 1` for forcing.
     pub matrix: DMatrix<f64>,
+}
+
+/// One product term's numeric kernel (a term of degree >= 2 in the
+/// state, see [`crate::ir::Term::factors`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TermTensor {
+    /// Equation family index in `DerivedSystem::equations`.
+    pub equation: usize,
+    /// Term index in that family.
+    pub term: usize,
+    /// Kind of the term.
+    pub kind: TermKind,
+    /// The equation family's field (index `I`).
+    pub row_field: String,
+    /// The coordinate factors (indices `J`, `K`, `L`).
+    pub factors: Vec<CoordRef>,
+    /// Motion factor.
+    pub motion: MotionPoly,
+    /// `T[i, j, k, l]` (see [`KernelTensor`]).
+    pub tensor: KernelTensor,
+}
+
+/// One output term's numeric tensor (any number of coordinates up to 4).
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutputTensor {
+    /// Output index in `DerivedSystem::outputs`.
+    pub output: usize,
+    /// Term index.
+    pub term: usize,
+    /// Coordinates multiplied (index `I`, `J`, `K`, `L` in order).
+    pub coordinates: Vec<CoordRef>,
+    /// The kernel over those indices.
+    pub tensor: KernelTensor,
 }
 
 /// One output term's numeric kernel.
@@ -251,31 +316,47 @@ fn count_of(fields: &[Field], name: &str) -> Result<usize, GenericError> {
         .ok_or_else(|| GenericError::UnknownField { field: name.into() })
 }
 
-fn term_matrices_with(
+/// Every kept term's kernel: linear terms (and forcing) as matrices,
+/// terms with products as tensors. Terms of zero-mode fields are left out.
+fn assemble_terms(
     system: &DerivedSystem,
     fields: &[Field],
     ctx: &KernelContext<'_>,
-) -> Result<Vec<TermMatrix>, GenericError> {
+) -> Result<(Vec<TermMatrix>, Vec<TermTensor>), GenericError> {
     let mut out = Vec::new();
+    let mut products = Vec::new();
     for (e, family) in system.equations.iter().enumerate() {
         if count_of(fields, &family.field)? == 0 {
             continue;
         }
-        for (t, term) in family.terms.iter().enumerate() {
-            if let Some(c) = &term.coordinate
-                && count_of(fields, &c.field)? == 0
-            {
+        'terms: for (t, term) in family.terms.iter().enumerate() {
+            for c in term.factors() {
+                if count_of(fields, &c.field)? == 0 {
+                    continue 'terms;
+                }
+            }
+            let wrap = |source| GenericError::Assemble {
+                equation: e,
+                term: t,
+                source,
+            };
+            if !term.products.is_empty() {
+                let names: Vec<&str> = term.factors().map(|c| c.field.as_str()).collect();
+                let tensor =
+                    kernel_tensor(&term.kernel, Some(&family.field), &names, ctx).map_err(wrap)?;
+                products.push(TermTensor {
+                    equation: e,
+                    term: t,
+                    kind: term.kind,
+                    row_field: family.field.clone(),
+                    factors: term.factors().cloned().collect(),
+                    motion: term.motion.clone(),
+                    tensor,
+                });
                 continue;
             }
             let col = term.coordinate.as_ref().map(|c| c.field.as_str());
-            let matrix =
-                kernel_matrix(&term.kernel, &family.field, col, ctx).map_err(|source| {
-                    GenericError::Assemble {
-                        equation: e,
-                        term: t,
-                        source,
-                    }
-                })?;
+            let matrix = kernel_matrix(&term.kernel, &family.field, col, ctx).map_err(wrap)?;
             out.push(TermMatrix {
                 equation: e,
                 term: t,
@@ -287,7 +368,47 @@ fn term_matrices_with(
             });
         }
     }
-    Ok(out)
+    Ok((out, products))
+}
+
+/// Refuse a product term (for consumers of the linear form only).
+fn refuse_products(products: &[TermTensor], consumer: &'static str) -> Result<(), GenericError> {
+    match products.first() {
+        Some(p) => Err(GenericError::ProductTerm {
+            equation: p.equation,
+            term: p.term,
+            degree: p.factors.len(),
+            consumer,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Output terms of up to two coordinates as matrices, longer ones (a
+/// higher-order model's) as tensors.
+fn output_terms_with(
+    system: &DerivedSystem,
+    fields: &[Field],
+    ctx: &KernelContext<'_>,
+) -> Result<(Vec<OutputMatrix>, Vec<OutputTensor>), GenericError> {
+    let mut short = system.clone();
+    let mut long = false;
+    for o in &mut short.outputs {
+        let before = o.terms.len();
+        o.terms.retain(|t| t.coordinates.len() <= 2);
+        long |= o.terms.len() != before;
+    }
+    if !long {
+        return Ok((output_matrices_with(system, fields, ctx)?, Vec::new()));
+    }
+    let matrices = output_matrices_with(&short, fields, ctx)?;
+    // Term indices of the short system are renumbered; only `output` and
+    // the coordinates are used here.
+    let tensors = output_tensors_with(system, fields, ctx)?
+        .into_iter()
+        .filter(|t| t.coordinates.len() > 2)
+        .collect();
+    Ok((matrices, tensors))
 }
 
 fn output_matrices_with(
@@ -302,6 +423,13 @@ fn output_matrices_with(
                 if count_of(fields, &c.field)? == 0 {
                     continue 'terms;
                 }
+            }
+            if term.coordinates.len() > 2 {
+                return Err(GenericError::OutputDegree {
+                    output: output.name.clone(),
+                    degree: term.coordinates.len(),
+                    consumer: "output_matrices (use output_tensors)",
+                });
             }
             let matrix =
                 output_term_matrix(term, ctx).map_err(|source| GenericError::Assemble {
@@ -325,14 +453,100 @@ fn output_matrices_with(
 /// zero-mode fields are left out.
 ///
 /// # Errors
-/// See [`GenericError`].
+/// See [`GenericError`]; [`GenericError::ProductTerm`] for a term with
+/// products of state variables (a model of `order` > 1), which has a
+/// tensor, not a matrix: see [`term_tensors`].
 pub fn term_matrices(
     system: &DerivedSystem,
     params: &Parameters,
 ) -> Result<Vec<TermMatrix>, GenericError> {
     let fields = resolve_fields(system, params)?;
     let ctx = context(system, params, &fields)?;
-    term_matrices_with(system, &fields, &ctx)
+    let (matrices, products) = assemble_terms(system, &fields, &ctx)?;
+    refuse_products(&products, "term_matrices (use term_tensors)")?;
+    Ok(matrices)
+}
+
+/// The numeric tensor of every kept term with products of state variables
+/// (empty for a linear model); the linear terms are [`term_matrices`]'s.
+///
+/// # Errors
+/// See [`GenericError`].
+pub fn term_tensors(
+    system: &DerivedSystem,
+    params: &Parameters,
+) -> Result<Vec<TermTensor>, GenericError> {
+    let fields = resolve_fields(system, params)?;
+    let ctx = context(system, params, &fields)?;
+    Ok(assemble_terms(system, &fields, &ctx)?.1)
+}
+
+/// The numeric tensor of every kept output term, whatever its degree (up
+/// to four coordinates).
+///
+/// # Errors
+/// See [`GenericError`].
+pub fn output_tensors(
+    system: &DerivedSystem,
+    params: &Parameters,
+) -> Result<Vec<OutputTensor>, GenericError> {
+    let fields = resolve_fields(system, params)?;
+    let ctx = context(system, params, &fields)?;
+    output_tensors_with(system, &fields, &ctx)
+}
+
+fn output_tensors_with(
+    system: &DerivedSystem,
+    fields: &[Field],
+    ctx: &KernelContext<'_>,
+) -> Result<Vec<OutputTensor>, GenericError> {
+    let mut out = Vec::new();
+    for (o, output) in system.outputs.iter().enumerate() {
+        'terms: for (t, term) in output.terms.iter().enumerate() {
+            for c in &term.coordinates {
+                if count_of(fields, &c.field)? == 0 {
+                    continue 'terms;
+                }
+            }
+            let tensor =
+                output_term_tensor(term, ctx).map_err(|source| GenericError::Assemble {
+                    equation: usize::MAX,
+                    term: o,
+                    source,
+                })?;
+            out.push(OutputTensor {
+                output: o,
+                term: t,
+                coordinates: term.coordinates.clone(),
+                tensor,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// `sum T[i, j, k, l] v_0[i] v_1[j] ..` over a tensor's extents, the
+/// vectors given for its coordinates in order (missing ones count 1).
+fn contract_all(tensor: &KernelTensor, vectors: &[&[f64]]) -> f64 {
+    let dims = tensor.dims;
+    let one = [1.0];
+    let v = |a: usize| vectors.get(a).copied().unwrap_or(&one);
+    let (v0, v1, v2, v3) = (v(0), v(1), v(2), v(3));
+    let mut sum = 0.0;
+    let mut b = 0;
+    for i in 0..dims[0] {
+        for j in 0..dims[1] {
+            let vij = v0[i] * v1[j];
+            for k in 0..dims[2] {
+                let vijk = vij * v2[k];
+                for l in 0..dims[3] {
+                    sum += tensor.data[b] * vijk * v3[l];
+                    b += 1;
+                }
+            }
+        }
+    }
+    sum
 }
 
 /// The numeric matrix of every kept output term (see [`term_matrices`]).
@@ -410,6 +624,8 @@ struct OutputEval {
     linear: Vec<(usize, DVector<f64>)>,
     /// (state offset a, state offset b, matrix)
     quadratic: Vec<(usize, usize, DMatrix<f64>)>,
+    /// Terms of three or four coordinates: (state offsets, tensor).
+    higher: Vec<(Vec<usize>, KernelTensor)>,
 }
 
 /// A derived system evaluated numerically, for any mode counts.
@@ -425,6 +641,12 @@ pub struct GenericSystem<M: MotionSource> {
     f0: DVector<f64>,
     varying: Vec<Varying>,
     structured: Structured,
+    /// Terms with products of state variables (`None`: a linear system,
+    /// evaluated by `structured` alone, exactly as before they existed).
+    poly: Option<Poly>,
+    poly_scratch: Mutex<PolyScratch>,
+    /// Every motion factor is a pure number.
+    constant_motion: bool,
     terms: Vec<TermMatrix>,
     outputs: Vec<OutputEval>,
     output_names: Vec<&'static str>,
@@ -509,7 +731,7 @@ impl<M: MotionSource> GenericSystem<M> {
             }
         }
         let offset = |name: &str| layout.iter().find(|b| b.field == name).map(|b| b.offset);
-        let terms = term_matrices_with(system, &fields, &ctx)?;
+        let (terms, product_tensors) = assemble_terms(system, &fields, &ctx)?;
         let mut mass = DMatrix::zeros(n, n);
         let mut elastic = DMatrix::zeros(n, n);
         let mut k0 = DMatrix::zeros(n, n);
@@ -622,17 +844,92 @@ impl<M: MotionSource> GenericSystem<M> {
         }
         let solver = factorize(&mass)?;
         let structured = builder.finish(&layout, |b| solver.solve_mut(b));
+        let poly = if product_tensors.is_empty() {
+            None
+        } else {
+            let block = |name: &str| {
+                layout
+                    .iter()
+                    .find(|b| b.field == name)
+                    .map(|b| (b.offset, b.count))
+                    .ok_or_else(|| GenericError::UnknownField { field: name.into() })
+            };
+            let mut placed = Vec::with_capacity(product_tensors.len());
+            for tt in product_tensors {
+                check_signals(&tt.motion, system.signals.len())?;
+                let (row, rows) = block(&tt.row_field)?;
+                let mut factors = Vec::with_capacity(tt.factors.len());
+                for (p, c) in tt.factors.iter().enumerate() {
+                    // Accelerations only as the first factor (canonical
+                    // order, highest derivative first): the equations stay
+                    // linear in them, which the mass solve needs.
+                    if c.order > 2 || (c.order == 2 && p > 0) {
+                        return Err(GenericError::InvalidCoordinateOrder {
+                            field: c.field.clone(),
+                            order: c.order,
+                        });
+                    }
+                    let (offset, count) = block(&c.field)?;
+                    factors.push(StateFactor {
+                        offset,
+                        count,
+                        derivative: c.order,
+                    });
+                }
+                let term = ProductTerm {
+                    equation: tt.equation,
+                    term: tt.term,
+                    kind: tt.kind,
+                    rows: row..row + rows,
+                    factors,
+                    motion: tt.motion,
+                    tensor: tt.tensor,
+                };
+                if term.is_mass() && !term.motion.is_constant() {
+                    return Err(GenericError::NonConstantMass {
+                        equation: term.equation,
+                        term: term.term,
+                    });
+                }
+                placed.push(term);
+            }
+            let mut mass_inv = DMatrix::identity(n, n);
+            solver.solve_mut(&mut mass_inv);
+            Poly::new(n, placed, &mass, mass_inv)
+        };
 
         let mut outputs = Vec::new();
         let mut output_names = Vec::new();
-        let out_terms = output_matrices_with(system, &fields, &ctx)?;
+        let (out_terms, out_tensors) = output_terms_with(system, &fields, &ctx)?;
+        let state_offset = |c: &CoordRef| -> Result<usize, GenericError> {
+            let base = match c.order {
+                0 => 0,
+                1 => n,
+                order => {
+                    return Err(GenericError::InvalidCoordinateOrder {
+                        field: c.field.clone(),
+                        order,
+                    });
+                }
+            };
+            Ok(base + offset(&c.field).unwrap_or(0))
+        };
         for (o, output) in system.outputs.iter().enumerate() {
             output_names.push(intern(&output.name));
             let mut eval = OutputEval {
                 constant: 0.0,
                 linear: Vec::new(),
                 quadratic: Vec::new(),
+                higher: Vec::new(),
             };
+            for ot in out_tensors.iter().filter(|t| t.output == o) {
+                let offsets = ot
+                    .coordinates
+                    .iter()
+                    .map(&state_offset)
+                    .collect::<Result<Vec<_>, _>>()?;
+                eval.higher.push((offsets, ot.tensor.clone()));
+            }
             for om in out_terms.iter().filter(|t| t.output == o) {
                 let mut state_offset = Vec::new();
                 for c in &om.coordinates {
@@ -657,8 +954,12 @@ impl<M: MotionSource> GenericSystem<M> {
             }
             outputs.push(eval);
         }
-        let time_invariant = params.time_invariant || varying.is_empty();
+        let constant_motion = varying.is_empty() && !poly.as_ref().is_some_and(Poly::is_time_varying);
+        let time_invariant = params.time_invariant || constant_motion;
         Ok(GenericSystem {
+            constant_motion,
+            poly_scratch: Mutex::new(PolyScratch::new(if poly.is_some() { n } else { 0 })),
+            poly,
             motion,
             layout,
             n,
@@ -688,7 +989,7 @@ impl<M: MotionSource> GenericSystem<M> {
     /// a pure number is time invariant whatever this says.
     #[must_use]
     pub fn with_time_invariant(mut self, time_invariant: bool) -> Self {
-        self.time_invariant = time_invariant || self.varying.is_empty();
+        self.time_invariant = time_invariant || self.constant_motion;
         self.invariant_bound = OnceLock::new();
         self
     }
@@ -790,24 +1091,55 @@ impl<M: MotionSource> GenericSystem<M> {
     }
 
     /// `1/2 qdot^T M qdot`: the kinetic energy of the elastic motion relative
-    /// to the moving frame (NaN for a state of the wrong length).
+    /// to the moving frame (NaN for a state of the wrong length). At order
+    /// > 1 the mass matrix is the configuration's, `M(q)` (the Hessian of
+    /// the relative kinetic energy in the rates, to the order kept).
     #[must_use]
     pub fn kinetic_energy(&self, y: &DVector<f64>) -> f64 {
         if y.len() != 2 * self.n {
             return f64::NAN;
         }
         let qd = y.rows(self.n, self.n);
-        0.5 * qd.dot(&(&self.mass * qd))
+        match &self.poly {
+            Some(p) if p.terms().iter().any(poly::ProductTerm::is_mass) => {
+                0.5 * qd.dot(&(p.mass_matrix_at(y.as_slice()) * qd))
+            }
+            _ => 0.5 * qd.dot(&(&self.mass * qd)),
+        }
     }
 
-    /// `1/2 q^T K_elastic q` (NaN for a state of the wrong length).
+    /// `1/2 q^T K_elastic q` (NaN for a state of the wrong length). At order
+    /// > 1 plus, for each elastic product term of degree `d` (kind
+    /// [`TermKind::Stiffness`], constant factor, coordinates only) with
+    /// force `f_d(q)`, `q . f_d / (d + 1)`: the strain energy whose gradient
+    /// the elastic forces are (Kane's method derives them so).
     #[must_use]
     pub fn strain_energy(&self, y: &DVector<f64>) -> f64 {
         if y.len() != 2 * self.n {
             return f64::NAN;
         }
         let q = y.rows(0, self.n);
-        0.5 * q.dot(&(&self.elastic * q))
+        let linear = 0.5 * q.dot(&(&self.elastic * q));
+        match &self.poly {
+            Some(p) => linear + p.strain_energy(y.as_slice()),
+            None => linear,
+        }
+    }
+
+    /// The terms with products of state variables, assembled (empty for a
+    /// linear model; [`GenericSystem::term_matrices`] has the others).
+    #[must_use]
+    pub fn product_terms(&self) -> &[ProductTerm] {
+        self.poly.as_ref().map_or(&[], Poly::terms)
+    }
+
+    /// Run `f` with the polynomial part's scratch (a fresh one if another
+    /// thread holds it).
+    fn with_poly_scratch<R>(&self, f: impl FnOnce(&mut PolyScratch) -> R) -> R {
+        match self.poly_scratch.try_lock() {
+            Ok(mut s) => f(&mut s),
+            Err(_) => f(&mut PolyScratch::new(self.n)),
+        }
     }
 
     /// The outputs for state `y`, in [`Outputs::output_names`] order.
@@ -977,6 +1309,14 @@ impl<M: MotionSource> FirstOrderSystem for GenericSystem<M> {
         let y = y.as_slice();
         let (dq, dqd) = dy.as_mut_slice().split_at_mut(n);
         dq.copy_from_slice(&y[n..]);
+        if let Some(poly) = &self.poly {
+            self.with_motion_values(t, |ext| {
+                self.structured.qdd(ext, y, dqd);
+                let values = ext.get(2..).unwrap_or(&[]).as_chunks::<2>().0;
+                self.with_poly_scratch(|s| poly.accelerations(values, y, dqd, s));
+            });
+            return;
+        }
         if self.structured.monomial_count() == 0 {
             // Nothing depends on the motion: do not evaluate it.
             self.structured.qdd(&[], y, dqd);
@@ -985,8 +1325,12 @@ impl<M: MotionSource> FirstOrderSystem for GenericSystem<M> {
         }
     }
 
-    /// From the same operators as the right-hand side (no allocation).
+    /// From the same operators as the right-hand side (no allocation). With
+    /// products of state variables: the Jacobian at `y = 0` (allocates).
     fn jacobian_inplace(&self, t: f64, jac: &mut DMatrix<f64>) {
+        if self.poly.is_some() {
+            return self.jacobian_at_inplace(t, &DVector::zeros(2 * self.n), jac);
+        }
         let n = self.n;
         if jac.shape() != (2 * n, 2 * n) {
             jac.fill(f64::NAN);
@@ -998,8 +1342,44 @@ impl<M: MotionSource> FirstOrderSystem for GenericSystem<M> {
         self.with_motion_values(t, |values| self.structured.operator(values, &mut lower));
     }
 
+    /// The linear part's operator, plus the polynomial part's
+    /// `da/dq = -M(q)^-1 (K + dr/dq + (dM/dq) a)`,
+    /// `da/dqd = -M(q)^-1 (G + dr/dqd + (dM/dqd) a)` (see `poly.rs`).
+    fn jacobian_at_inplace(&self, t: f64, y: &DVector<f64>, jac: &mut DMatrix<f64>) {
+        let Some(poly) = &self.poly else {
+            return self.jacobian_inplace(t, jac);
+        };
+        let n = self.n;
+        if jac.shape() != (2 * n, 2 * n) || y.len() != 2 * n {
+            jac.fill(f64::NAN);
+            return;
+        }
+        jac.view_mut((0, 0), (n, 2 * n)).fill(0.0);
+        jac.view_mut((0, n), (n, n)).fill_with_identity();
+        let y = y.as_slice();
+        self.with_motion_values(t, |ext| {
+            let values = ext.get(2..).unwrap_or(&[]).as_chunks::<2>().0;
+            self.with_poly_scratch(|s| {
+                let mut lower = std::mem::take(&mut s.lower);
+                let mut b = std::mem::take(&mut s.b);
+                self.structured
+                    .operator(ext, &mut lower.view_mut((0, 0), (n, 2 * n)));
+                self.structured.qdd(ext, y, b.as_mut_slice());
+                poly.jacobian(values, y, b.as_slice(), &mut lower, s);
+                jac.view_mut((n, 0), (n, 2 * n)).copy_from(&lower);
+                s.lower = lower;
+                s.b = b;
+            });
+        });
+    }
+
     fn is_time_invariant(&self) -> bool {
         self.time_invariant
+    }
+
+    /// False when the model has products of state variables.
+    fn is_affine(&self) -> bool {
+        self.poly.is_none()
     }
 
     /// From `lambda^2 v + lambda B v + A v = 0` (`A = M^-1 K`, `B = M^-1 G`):
@@ -1039,6 +1419,14 @@ impl<M: MotionSource> Outputs for GenericSystem<M> {
                 let ya = y.rows(*a, m.nrows());
                 let yb = y.rows(*b, m.ncols());
                 v += ya.dot(&(m * yb));
+            }
+            for (offsets, tensor) in &eval.higher {
+                let ys = y.as_slice();
+                let mut vectors: [&[f64]; 4] = [&[]; 4];
+                for (a, off) in offsets.iter().enumerate() {
+                    vectors[a] = &ys[*off..*off + tensor.dims[a]];
+                }
+                v += contract_all(tensor, &vectors[..offsets.len()]);
             }
             *o = v;
         }
@@ -1099,12 +1487,25 @@ pub fn displacement_at(
         }
     }
     let mut values = vec![0.0; system.outputs.len()];
-    for m in output_matrices(&moved, &p)? {
-        let q = |c: &CoordRef| -> Option<nalgebra::DVectorView<'_, f64>> {
-            let (off, count) = *offsets.get(&c.field)?;
-            let base = if c.order == 0 { 0 } else { n };
-            (y.len() >= base + off + count).then(|| y.rows(base + off, count))
-        };
+    let q = |c: &CoordRef| -> Option<nalgebra::DVectorView<'_, f64>> {
+        let (off, count) = *offsets.get(&c.field)?;
+        let base = if c.order == 0 { 0 } else { n };
+        (y.len() >= base + off + count).then(|| y.rows(base + off, count))
+    };
+    let fields = resolve_fields(&moved, &p)?;
+    let ctx = context(&moved, &p, &fields)?;
+    let (matrices, tensors) = output_terms_with(&moved, &fields, &ctx)?;
+    for t in tensors {
+        let vectors: Option<Vec<&[f64]>> = t
+            .coordinates
+            .iter()
+            .map(|c| q(c).map(|v| v.data.into_slice()))
+            .collect();
+        if let Some(vectors) = vectors {
+            values[t.output] += contract_all(&t.tensor, &vectors);
+        }
+    }
+    for m in matrices {
         let v = match m.coordinates.as_slice() {
             [] => m.matrix[(0, 0)],
             [a] => q(a).map_or(0.0, |qa| m.matrix.column(0).dot(&qa)),

@@ -368,6 +368,24 @@ pub fn separate(
         // on its own (from the unit-body mass and stiffness).
         damping_ratios: BTreeMap::new(),
     };
+    // The separated form is of matrices: a term with products of state
+    // variables (a model of `order` > 1) has none.
+    for (e, family) in system.equations.iter().enumerate() {
+        if let Some((t, term)) = family
+            .terms
+            .iter()
+            .enumerate()
+            .find(|(_, t)| !t.products.is_empty())
+        {
+            return Err(GenericError::ProductTerm {
+                equation: e,
+                term: t,
+                degree: term.degree(),
+                consumer: "the separation in the constants (of `kanegen export c`)",
+            }
+            .into());
+        }
+    }
     let reference = term_matrices(system, params)?;
     let reference_out = output_matrices(system, params)?;
     let mut terms: Vec<SeparatedTerm> = reference

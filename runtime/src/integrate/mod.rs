@@ -37,7 +37,7 @@ mod dop853;
 mod dopri5;
 mod dormand_prince;
 mod exact;
-mod linalg;
+pub(crate) mod linalg;
 mod magnus;
 mod radau5;
 mod rk4;
@@ -522,7 +522,9 @@ where
         // than the stiff one needs (a stiffness the test would find only
         // after thousands of tiny steps); else explicit first.
         let first = match options.method {
-            Method::Auto if system.is_time_invariant() => Method::Exact,
+            // The propagator needs an affine system; a nonlinear one goes
+            // by its spectral radius (at y = 0) like a time-varying one.
+            Method::Auto if system.is_time_invariant() && system.is_affine() => Method::Exact,
             Method::Auto => match system.spectral_radius_bound(t0) {
                 Some(rho) if rho * (t_end - t0) > options.auto_stiff_at_start => Method::Radau5,
                 _ => Method::Dop853,
@@ -555,6 +557,11 @@ where
                 if !system.is_time_invariant() {
                     return Err(invalid(
                         "Method::Exact needs a time-invariant system (constant motion); use Method::Radau5 (or Method::Auto)",
+                    ));
+                }
+                if !system.is_affine() {
+                    return Err(invalid(
+                        "Method::Exact propagates only affine systems y' = A y + b (the matrix exponential needs the exact linear form), and this system reports is_affine() == false (a model of order > 1 or with free speeds); use Method::Radau5 (or Method::Auto)",
                     ));
                 }
                 if let Some(h0) = options.h0

@@ -31,6 +31,17 @@
 //! while `h` is kept (the controller keeps it when it would grow by less than
 //! 20%), and `J` is re-evaluated only when the iteration slowed.
 //!
+//! **Nonlinear systems** ([`FirstOrderSystem::is_affine`] false: a
+//! higher-order model, a free rigid speed). `J` is
+//! [`FirstOrderSystem::jacobian_at_inplace`] at the step's start `(t_n,
+//! y_n)`, kept over steps as for time-varying systems and re-evaluated when
+//! the iteration slowed (more than two iterations at a rate above 1e-3, as
+//! `radau5.f` does with its `thet`); the iteration runs to convergence
+//! (`rate / (1 - rate) |dW| < newton_tol`) and never stops after one
+//! iteration; when it diverges (`rate >= 1`) or would not converge in
+//! [`NEWTON_MAXITER`] iterations, the step is retried with a fresh `J`, and
+//! if `J` was fresh, with half the step.
+//!
 //! **Error estimate.** `err = (I - h gamma0 J)^-1 (gamma0 h f(t, y) +
 //! sum e_i Z_i)` (order 3, filtered once), filtered a second time after a
 //! rejection or on the first step, as in `radau5.f`.
@@ -116,6 +127,8 @@ where
     lu_im: OMatrix<f64, D, D>,
     piv_complex: OVector<usize, D>,
     time_invariant: bool,
+    /// `f` is affine in `y` ([`FirstOrderSystem::is_affine`]).
+    affine: bool,
     /// `jac` holds `J` (at `jac_t` for time-varying systems).
     jac_valid: bool,
     /// `J` was evaluated at the current `t` (time-varying systems).
@@ -177,6 +190,7 @@ where
             lu_im: mat,
             piv_complex: piv,
             time_invariant: sys.is_time_invariant(),
+            affine: sys.is_affine(),
             jac_valid: false,
             jac_current: false,
             factored_h: None,
@@ -296,7 +310,7 @@ where
             }
             // Time-invariant and affine with the exact Jacobian: the first
             // iteration solved the (linear) stage equations exactly.
-            if self.time_invariant
+            if (self.time_invariant && self.affine)
                 || dw == 0.0
                 || (dw_old.is_some() && rate / (1.0 - rate) * dw < self.newton_tol)
             {
@@ -348,7 +362,7 @@ where
         }
         let n = self.y.len();
         if !self.jac_valid {
-            sys.jacobian_inplace(self.t, &mut self.jac);
+            sys.jacobian_at_inplace(self.t, &self.y, &mut self.jac);
             stats.jacobian_evals += 1;
             self.jac_valid = true;
             self.jac_current = true;
@@ -415,7 +429,8 @@ where
             return Ok(false);
         }
         // Accepted.
-        let recompute_jac = !self.time_invariant && iterations > 2 && rate > 1e-3;
+        let recompute_jac =
+            !(self.time_invariant && self.affine) && iterations > 2 && rate > 1e-3;
         let mut factor = (safety * self.predict(h, norm)).min(MAX_FACTOR);
         if self.rejected {
             factor = factor.min(1.0);

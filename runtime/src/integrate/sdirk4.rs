@@ -85,6 +85,13 @@ where
     lu: OMatrix<f64, D, D>,
     piv: OVector<usize, D>,
     time_invariant: bool,
+    /// `f` is affine in `y` ([`FirstOrderSystem::is_affine`]): one solve
+    /// per stage is exact. Otherwise each stage is a simplified Newton
+    /// iteration with `J(t_n, y_n)`.
+    affine: bool,
+    newton_tol: f64,
+    /// Newton scratch (non-affine systems).
+    tmp: OVector<f64, D>,
     /// The `h` the factors in `lu` belong to (time-invariant reuse).
     factored_h: Option<f64>,
     rejected_last: bool,
@@ -128,12 +135,15 @@ where
             lu: OMatrix::<f64, D, D>::zeros_generic(dim, dim),
             piv: OVector::<usize, D>::from_element_generic(dim, nalgebra::U1, 0),
             time_invariant: sys.is_time_invariant(),
+            affine: sys.is_affine(),
+            newton_tol: (10.0 * f64::EPSILON / options.rtol).max(options.rtol.sqrt().min(0.03)),
+            tmp: y0.clone(),
             factored_h: None,
             rejected_last: false,
         }
     }
 
-    /// Factor `I - h gamma J(t)` into `self.lu`.
+    /// Factor `I - h gamma J(t, y_n)` into `self.lu`.
     fn factor<S: FirstOrderSystem<Dim = D>>(
         &mut self,
         sys: &S,
@@ -141,7 +151,7 @@ where
         h: f64,
         stats: &mut Stats,
     ) -> Result<(), SolveError> {
-        sys.jacobian_inplace(t, &mut self.jac);
+        sys.jacobian_at_inplace(t, &self.y, &mut self.jac);
         stats.jacobian_evals += 1;
         let n = self.y.len();
         let hg = h * GAMMA;
@@ -158,6 +168,78 @@ where
             self.factored_h = None;
             Err(SolveError::SingularMatrix { time: t, step: h })
         }
+    }
+}
+
+impl<D: nalgebra::Dim> Sdirk4<D>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
+    /// Solve stage `i`, `K = f(ti, E + h gamma K)` (`E` in `self.e`), by
+    /// simplified Newton with the factors of `I - h gamma J(t_n, y_n)`,
+    /// from the previous stage's `K` (or `f(t_n, y_n)`). Converged when the
+    /// predicted remaining error of `h gamma K` is below the Newton
+    /// tolerance in the error norm's scale (Hairer-Wanner IV.8, as in
+    /// `radau5.rs`); `false` when the iteration diverges or is too slow.
+    fn stage_newton<S: FirstOrderSystem<Dim = D>>(
+        &mut self,
+        sys: &S,
+        i: usize,
+        ti: f64,
+        h: f64,
+        stats: &mut Stats,
+    ) -> Result<bool, SolveError> {
+        const MAXIT: usize = 7;
+        let n = self.y.len();
+        let hg = h * GAMMA;
+        let start = if i == 0 {
+            self.f.clone_owned()
+        } else {
+            self.k[i - 1].clone_owned()
+        };
+        self.k[i].copy_from(&start);
+        let mut old: Option<f64> = None;
+        for it in 0..MAXIT {
+            for r in 0..n {
+                self.tmp[r] = self.e[r] + hg * self.k[i][r];
+            }
+            sys.rhs_inplace(ti, &self.tmp, &mut self.err);
+            stats.rhs_evals += 1;
+            if self.err.iter().any(|v| !v.is_finite()) {
+                return Err(SolveError::NonFinite {
+                    time: ti,
+                    steps: stats.steps,
+                });
+            }
+            for r in 0..n {
+                self.err[r] -= self.k[i][r];
+            }
+            lu_solve(&self.lu, &self.piv, &mut self.err);
+            let mut sum = 0.0;
+            for r in 0..n {
+                self.k[i][r] += self.err[r];
+                let scale = self.atol + self.rtol * self.y[r].abs();
+                sum += (hg * self.err[r] / scale).powi(2);
+            }
+            let dz = if n == 0 { 0.0 } else { (sum / n as f64).sqrt() };
+            if dz == 0.0 {
+                return Ok(true);
+            }
+            if let Some(prev) = old {
+                let rate = dz / prev;
+                if rate >= 1.0 {
+                    return Ok(false);
+                }
+                if rate / (1.0 - rate) * dz < self.newton_tol {
+                    return Ok(true);
+                }
+                if rate.powi((MAXIT - 1 - it) as i32) / (1.0 - rate) * dz > self.newton_tol {
+                    return Ok(false);
+                }
+            }
+            old = Some(dz);
+        }
+        Ok(false)
     }
 }
 
@@ -179,8 +261,29 @@ where
             });
         }
         let n = self.y.len();
+        if !self.affine {
+            self.factor(sys, self.t, h, stats)?;
+            self.factored_h = None;
+        }
         for i in 0..5 {
             let ti = self.t + C[i] * h;
+            if !self.affine {
+                for r in 0..n {
+                    let mut s = 0.0;
+                    for j in 0..i {
+                        s += A[i][j] * self.k[j][r];
+                    }
+                    self.e[r] = self.y[r] + h * s;
+                }
+                if !self.stage_newton(sys, i, ti, h, stats)? {
+                    // Diverged or too slow: a smaller step (with a fresh
+                    // Jacobian, evaluated at every step's start).
+                    self.h = 0.5 * h;
+                    self.rejected_last = true;
+                    return Ok(false);
+                }
+                continue;
+            }
             for r in 0..n {
                 let mut s = 0.0;
                 for j in 0..i {
@@ -230,9 +333,15 @@ where
             self.y_prev.copy_from(&self.y);
             self.f_prev.copy_from(&self.f);
             self.y.copy_from(&self.e);
-            // Stiffly accurate and affine: K_5 = f(t + h, y_new) exactly.
-            self.f.copy_from(&self.k[4]);
             self.t = if last { t_limit } else { self.t + h };
+            if self.affine {
+                // Stiffly accurate and affine: K_5 = f(t + h, y_new) exactly.
+                self.f.copy_from(&self.k[4]);
+            } else {
+                // Newton left K_5 within its tolerance of f(t + h, y_new).
+                sys.rhs_inplace(self.t, &self.y, &mut self.f);
+                stats.rhs_evals += 1;
+            }
             if self.rejected_last {
                 fac = fac.min(1.0);
             }
