@@ -34,14 +34,13 @@
 //! readable report instead of a panic.
 
 use crate::emit::{
-    BakedValues, EmitError, EmitOptions, KernelSummary, camel_case, emit_kernel, fnv1a, render_file,
+    BakedValues, EmitError, EmitOptions, KernelSummary, camel_case, emit_kernel, fnv1a,
+    linear_part, linear_term_matrices, product_tensors, render_file,
 };
 use crate::scene::SceneSpec;
 use crate::specialize::{SpecializeError, Specialized, specialize};
 use kanegen_runtime::frequencies::Frozen;
-use kanegen_runtime::generic::{
-    GenericError, GenericSystem, Parameters, output_matrices, term_matrices,
-};
+use kanegen_runtime::generic::{GenericError, GenericSystem, Parameters, output_matrices};
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::quadrature::QuadratureOptions;
 use std::collections::BTreeMap;
@@ -546,7 +545,8 @@ impl Config {
                         scene: scene.name.clone(),
                         cause,
                     };
-                    let terms = term_matrices(&spec.system, &params).map_err(err)?;
+                    let terms = linear_term_matrices(&spec.system, &params).map_err(err)?;
+                    let tensors = product_tensors(&spec.system, &params).map_err(err)?;
                     let outputs = output_matrices(&spec.system, &params).map_err(err)?;
                     // The modal damping matrix, from the kept fields' mass
                     // and elastic stiffness (the runtime's own assembly, so
@@ -555,8 +555,8 @@ impl Config {
                         None
                     } else {
                         let at_rest = Frozen(vec![[0.0; 2]; spec.system.signals.len()]);
-                        let sys =
-                            GenericSystem::new(&spec.system, &params, at_rest).map_err(err)?;
+                        let sys = GenericSystem::new(&linear_part(&spec.system), &params, at_rest)
+                            .map_err(err)?;
                         Some(sys.damping_matrix().clone())
                     };
                     let opts = EmitOptions {
@@ -565,6 +565,7 @@ impl Config {
                             terms: &terms,
                             outputs: &outputs,
                             damping: damping.as_ref(),
+                            tensors: &tensors,
                         }),
                     };
                     emit_kernel(&spec, &opts)
@@ -592,7 +593,14 @@ impl Config {
             specialized.push(spec);
         }
         let mut info = vec![
-            format!("model: {} (term table fnv1a {model_hash:016x})", sys.model),
+            if sys.order > 1 {
+                format!(
+                    "model: {} (order {}, term table fnv1a {model_hash:016x})",
+                    sys.model, sys.order
+                )
+            } else {
+                format!("model: {} (term table fnv1a {model_hash:016x})", sys.model)
+            },
             format!(
                 "modes: {}",
                 modes

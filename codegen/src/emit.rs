@@ -23,7 +23,9 @@
 //! ([`kanegen_runtime::kernels`]); with run-time beam properties everything
 //! is assembled once in the constructor through the runtime's quadrature.
 
-use crate::plan::{Contribution, Factors, MotionGroup, MotionPlan, Poly, Slot, signal_vars};
+use crate::plan::{
+    Contribution, Factors, MotionGroup, MotionPlan, Poly, ProductContribution, Slot, signal_vars,
+};
 use crate::scene::SignalClass;
 use crate::specialize::{Specialized, signal_name};
 use kanegen_runtime::generic::{OutputMatrix, TermMatrix};
@@ -57,6 +59,19 @@ pub enum EmitError {
         what: String,
         /// The order.
         order: u8,
+    },
+    /// A term of degree 2 or more (a higher-order model's product of
+    /// coordinates) where only linear terms can be emitted.
+    #[error("model `{model}` (order {order}): {term}: {reason}")]
+    ProductTerms {
+        /// Model.
+        model: String,
+        /// The model's order.
+        order: u8,
+        /// The first such term, rendered.
+        term: String,
+        /// Why it cannot be emitted here, and what to use instead.
+        reason: String,
     },
     /// Nothing is left to integrate.
     #[error(
@@ -117,6 +132,179 @@ pub struct BakedValues<'a> {
     /// [`kanegen_runtime::generic::GenericSystem::damping_matrix`]), added
     /// to the constant group's velocity matrix; `None`: undamped.
     pub damping: Option<&'a kanegen_runtime::nalgebra::DMatrix<f64>>,
+    /// The kernel tensor of every term of degree 2 or more (a higher-order
+    /// model's products of coordinates), from [`product_tensors`]; empty
+    /// for a linear model.
+    pub tensors: &'a [TermTensor],
+}
+
+/// The numeric tensor of one term with products of coordinates: index `I`
+/// over the row field, `J`, `K`, `L` over the term's factors
+/// ([`Term::factors`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TermTensor {
+    /// Equation family index.
+    pub equation: usize,
+    /// Term index within the family.
+    pub term: usize,
+    /// The values.
+    pub tensor: kanegen_runtime::assemble::KernelTensor,
+}
+
+/// `system` without its terms of degree 2 or more: the linear part, whose
+/// mass and stiffness define, e.g., the modal damping.
+#[must_use]
+pub fn linear_part(system: &DerivedSystem) -> DerivedSystem {
+    let mut lin = system.clone();
+    for eq in &mut lin.equations {
+        eq.terms.retain(|t| t.products.is_empty());
+    }
+    lin
+}
+
+/// [`kanegen_runtime::generic::term_matrices`] of the terms of degree at
+/// most 1 (indexed as in `system`): the matrices a kernel bakes beside the
+/// [`product_tensors`] of a higher-order model. Identical to
+/// `term_matrices` for a linear model.
+///
+/// # Errors
+/// As `term_matrices`.
+pub fn linear_term_matrices(
+    system: &DerivedSystem,
+    params: &kanegen_runtime::generic::Parameters,
+) -> Result<Vec<TermMatrix>, kanegen_runtime::generic::GenericError> {
+    use kanegen_runtime::generic::GenericError;
+    let kept: Vec<Vec<usize>> = system
+        .equations
+        .iter()
+        .map(|e| {
+            (0..e.terms.len())
+                .filter(|t| e.terms[*t].products.is_empty())
+                .collect()
+        })
+        .collect();
+    if kept
+        .iter()
+        .zip(&system.equations)
+        .all(|(k, e)| k.len() == e.terms.len())
+    {
+        return kanegen_runtime::generic::term_matrices(system, params);
+    }
+    let back = |e: usize, t: usize| kept.get(e).and_then(|k| k.get(t)).copied().unwrap_or(t);
+    let mut out =
+        kanegen_runtime::generic::term_matrices(&linear_part(system), params).map_err(|err| {
+            match err {
+                GenericError::Assemble {
+                    equation,
+                    term,
+                    source,
+                } => GenericError::Assemble {
+                    equation,
+                    term: back(equation, term),
+                    source,
+                },
+                other => other,
+            }
+        })?;
+    for m in &mut out {
+        m.term = back(m.equation, m.term);
+    }
+    Ok(out)
+}
+
+/// The kernel tensors of every term of degree 2 or more of `system` (a
+/// specialized system), evaluated with the same constants, families, mode
+/// counts and quadrature as [`kanegen_runtime::generic::term_matrices`]:
+/// what a kernel with baked beam properties bakes for its products of
+/// coordinates. Terms of zero-mode fields are left out.
+///
+/// # Errors
+/// An unknown family or field, a missing mode count, a kernel that cannot
+/// be evaluated.
+pub fn product_tensors(
+    system: &DerivedSystem,
+    params: &kanegen_runtime::generic::Parameters,
+) -> Result<Vec<TermTensor>, kanegen_runtime::generic::GenericError> {
+    use kanegen_runtime::generic::GenericError;
+    if !system
+        .equations
+        .iter()
+        .any(|e| e.terms.iter().any(|t| !t.products.is_empty()))
+    {
+        return Ok(Vec::new());
+    }
+    let mut families = Vec::new();
+    for f in &system.fields {
+        let family: std::sync::Arc<dyn kanegen_runtime::modes::ModeFamily> =
+            match params.families.get(&f.name) {
+                Some(fam) => std::sync::Arc::clone(fam),
+                None => kanegen_runtime::modes::family_by_name(&f.family)
+                    .map(std::sync::Arc::from)
+                    .ok_or_else(|| GenericError::UnknownFamily {
+                        field: f.name.clone(),
+                        family: f.family.clone(),
+                    })?,
+            };
+        let count = params
+            .mode_counts
+            .get(&f.name)
+            .or_else(|| params.mode_counts.get(&f.count))
+            .copied()
+            .ok_or_else(|| GenericError::MissingModeCount {
+                field: f.name.clone(),
+                count: f.count.clone(),
+            })?;
+        families.push((f.name.clone(), family, count));
+    }
+    let mut ctx = kanegen_runtime::assemble::KernelContext::new(system, params.constants.clone())
+        .map_err(GenericError::Domain)?
+        .with_options(params.quadrature);
+    for (name, family, count) in &families {
+        ctx.add_field(name.clone(), family.as_ref(), *count);
+    }
+    let count = |name: &str| {
+        families
+            .iter()
+            .find(|(n, _, _)| n == name)
+            .map(|(_, _, c)| *c)
+            .ok_or_else(|| GenericError::UnknownField { field: name.into() })
+    };
+    let mut out = Vec::new();
+    for (e, family) in system.equations.iter().enumerate() {
+        if count(&family.field)? == 0 {
+            continue;
+        }
+        for (t, term) in family.terms.iter().enumerate() {
+            if term.products.is_empty() {
+                continue;
+            }
+            let fields: Vec<&str> = term.factors().map(|c| c.field.as_str()).collect();
+            let mut empty = false;
+            for f in &fields {
+                empty |= count(f)? == 0;
+            }
+            if empty {
+                continue;
+            }
+            let tensor = kanegen_runtime::assemble::kernel_tensor(
+                &term.kernel,
+                Some(&family.field),
+                &fields,
+                &ctx,
+            )
+            .map_err(|source| GenericError::Assemble {
+                equation: e,
+                term: t,
+                source,
+            })?;
+            out.push(TermTensor {
+                equation: e,
+                term: t,
+                tensor,
+            });
+        }
+    }
+    Ok(out)
 }
 
 /// Options of [`emit_kernel`].
@@ -223,6 +411,42 @@ struct Plan<'s> {
     /// group's velocity matrix are nonzero without a term of their own).
     damped_fields: Vec<usize>,
     type_name: String,
+    /// The terms of degree 2 and more.
+    products: Vec<ProductContribution>,
+    /// Their baked sparse entries, by motion factor.
+    nonlinear: Vec<ProductGroup>,
+    /// Tensor entries left out as numerically zero.
+    dropped_entries: usize,
+}
+
+/// A factor's place in one sparse entry of a product term.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct EntryKey {
+    /// Row (coordinate index `0..n`).
+    row: usize,
+    /// `Some(column)`: an entry of the state-dependent mass matrix (the
+    /// factor `qdd_j`); `None`: an entry of the residual.
+    mass_col: Option<usize>,
+    /// The other factors' state indices (`q` at `0..n`, `qdot` at
+    /// `n..2n`), sorted: products commute, so permutations merge.
+    state: Vec<usize>,
+}
+
+/// The product terms that share one motion factor, baked into sparse
+/// entries: `r_row += c(t) * v * prod y[state]` (residual) or `M(q)[row,
+/// col] += c * v * prod y[state]` (mass).
+#[derive(Clone, Debug)]
+struct ProductGroup {
+    /// The time-varying part of the motion factor.
+    poly: Poly,
+    /// Its run-time constant parameter factors.
+    params: Factors,
+    /// Name fragment (`N0`, `N1`, ...).
+    name: String,
+    /// The terms, rendered.
+    terms: Vec<String>,
+    /// The entries, merged.
+    entries: BTreeMap<EntryKey, f64>,
 }
 
 fn ident(name: &str, what: &str) -> Result<Ident, EmitError> {
@@ -286,7 +510,20 @@ impl<'s> Plan<'s> {
             n,
             mass,
             groups,
+            products,
         } = MotionPlan::new(spec)?;
+        if let Some(p) = products.first()
+            && opts.baked.is_none()
+        {
+            return Err(EmitError::ProductTerms {
+                model: sys.model.clone(),
+                order: sys.order,
+                term: p.what.clone(),
+                reason: "kernels of a higher-order model need baked beam properties \
+                         (`Config::constants`); with run-time constants use the generic path"
+                    .into(),
+            });
+        }
         let signal_vars = signal_vars(sys);
         let mut params = Vec::new();
         for (k, class) in spec.signal_classes.iter().enumerate() {
@@ -315,6 +552,9 @@ impl<'s> Plan<'s> {
             mass_values: Vec::new(),
             damped_fields: Vec::new(),
             type_name: opts.type_name.clone(),
+            products,
+            nonlinear: Vec::new(),
+            dropped_entries: 0,
         };
         let mut polys = 0;
         for MotionGroup { poly, slots } in groups {
@@ -335,6 +575,7 @@ impl<'s> Plan<'s> {
         }
         if let Some(b) = opts.baked {
             plan.bake(b)?;
+            plan.bake_products(b)?;
         }
         Ok(plan)
     }
@@ -465,6 +706,134 @@ impl<'s> Plan<'s> {
                 .collect();
         }
         self.groups = groups;
+        Ok(())
+    }
+
+    /// Bake the product terms into sparse entries grouped by motion
+    /// factor, leaving out numerically zero ones: a tensor entry below
+    /// `1e-13` of its term's largest (the quadrature's relative accuracy)
+    /// is indistinguishable from zero, and most entries of a cubic kernel
+    /// vanish by symmetry or mode orthogonality.
+    fn bake_products(&mut self, b: BakedValues<'s>) -> Result<(), EmitError> {
+        type Key = (Factors, Vec<(Factors, u64)>);
+        // Groups in order of first appearance (the term table's order).
+        let mut index: BTreeMap<Key, usize> = BTreeMap::new();
+        let mut groups: Vec<ProductGroup> = Vec::new();
+        let n = self.n;
+        let products = std::mem::take(&mut self.products);
+        for p in &products {
+            let tensor = b
+                .tensors
+                .iter()
+                .find(|m| m.equation == p.e && m.term == p.t)
+                .map(|m| &m.tensor)
+                .ok_or_else(|| EmitError::KernelValue {
+                    model: self.model().into(),
+                    what: p.what.clone(),
+                    message: "no numeric tensor was supplied for this term".into(),
+                })?;
+            let mut dims = [self.counts[p.row], 1, 1, 1];
+            for (k, (f, _)) in p.factors.iter().enumerate() {
+                dims[k + 1] = self.counts[*f];
+            }
+            if tensor.dims != dims || tensor.data.len() != dims.iter().product::<usize>() {
+                return Err(EmitError::KernelValue {
+                    model: self.model().into(),
+                    what: p.what.clone(),
+                    message: format!(
+                        "expected a tensor of extents {dims:?}, got {:?}",
+                        tensor.dims
+                    ),
+                });
+            }
+            if let Some(v) = tensor.data.iter().find(|v| !v.is_finite()) {
+                return Err(EmitError::KernelValue {
+                    model: self.model().into(),
+                    what: p.what.clone(),
+                    message: format!("an entry is {v}"),
+                });
+            }
+            // The term's motion factor, split like the linear terms'.
+            let param_free = p.motion.keys().all(|(q, _)| q.is_empty());
+            let mut shares: Vec<(Key, f64)> = Vec::new();
+            if p.motion.len() > 1 && param_free {
+                let lead = *p.motion.values().next().unwrap_or(&1.0);
+                let poly = p
+                    .motion
+                    .iter()
+                    .map(|((_, v), c)| (v.clone(), (c / lead).to_bits()))
+                    .collect();
+                shares.push(((Vec::new(), poly), lead));
+            } else {
+                for ((q, v), c) in &p.motion {
+                    shares.push(((q.clone(), vec![(v.clone(), 1.0f64.to_bits())]), *c));
+                }
+            }
+            let mut merged: BTreeMap<EntryKey, f64> = BTreeMap::new();
+            let mut idx = [0usize; 4];
+            for (flat, v) in tensor.data.iter().enumerate() {
+                let mut rest = flat;
+                for a in (0..4).rev() {
+                    idx[a] = rest % dims[a];
+                    rest /= dims[a];
+                }
+                if *v == 0.0 {
+                    continue;
+                }
+                let mut mass_col = None;
+                let mut state = Vec::new();
+                for (k, (f, order)) in p.factors.iter().enumerate() {
+                    let c = self.offsets[*f] + idx[k + 1];
+                    match order {
+                        2 => mass_col = Some(c),
+                        o => state.push(usize::from(*o) * n + c),
+                    }
+                }
+                state.sort_unstable();
+                *merged
+                    .entry(EntryKey {
+                        row: self.offsets[p.row] + idx[0],
+                        mass_col,
+                        state,
+                    })
+                    .or_default() += v;
+            }
+            let scale = merged.values().fold(0.0f64, |m, v| m.max(v.abs()));
+            let before = tensor.data.len();
+            merged.retain(|_, v| v.abs() > 1e-13 * scale);
+            self.dropped_entries += before - merged.len();
+            for (key, c) in shares {
+                let k = *index.entry(key.clone()).or_insert_with(|| {
+                    groups.push(ProductGroup {
+                        poly: key
+                            .1
+                            .iter()
+                            .map(|(f, c)| (f.clone(), f64::from_bits(*c)))
+                            .collect(),
+                        params: key.0.clone(),
+                        name: String::new(),
+                        terms: Vec::new(),
+                        entries: BTreeMap::new(),
+                    });
+                    groups.len() - 1
+                });
+                let g = &mut groups[k];
+                g.terms.push(p.what.clone());
+                for (k, v) in &merged {
+                    *g.entries.entry(k.clone()).or_default() += c * v;
+                }
+            }
+        }
+        self.products = products;
+        for g in &mut groups {
+            // Merged contributions of several terms may cancel.
+            g.entries.retain(|_, v| *v != 0.0);
+        }
+        groups.retain(|g| !g.entries.is_empty());
+        for (k, g) in groups.iter_mut().enumerate() {
+            g.name = format!("N{k}");
+        }
+        self.nonlinear = groups;
         Ok(())
     }
 
@@ -707,6 +1076,279 @@ impl<'s> Plan<'s> {
 
     fn time_invariant(&self) -> bool {
         self.live_groups().iter().all(|g| g.is_const())
+    }
+}
+
+/// The generated pieces of a kernel's product terms.
+struct NonlinearParts {
+    /// Sparse tables (associated consts).
+    consts: Vec<TokenStream>,
+    /// Statements appended to `rhs_inplace` once the linear `qdd` is known.
+    rhs_tail: TokenStream,
+    /// Body of `jacobian_at_inplace` (after the linear Jacobian).
+    jac_body: TokenStream,
+    /// Run-time constant signals the products read (stored as fields).
+    params: Vec<Param>,
+}
+
+impl Plan<'_> {
+    /// The product groups as motion groups (for [`Plan::motion_prelude`]).
+    fn product_motion_groups(&self) -> Vec<Group> {
+        self.nonlinear
+            .iter()
+            .map(|g| Group {
+                poly: g.poly.clone(),
+                name: g.name.clone(),
+                label: self.render_poly(&g.poly),
+                slots: BTreeMap::new(),
+                parts: BTreeMap::new(),
+            })
+            .collect()
+    }
+
+    /// Whether any product entry goes to the state-dependent mass matrix.
+    fn has_mass_products(&self) -> bool {
+        self.nonlinear
+            .iter()
+            .any(|g| g.entries.keys().any(|k| k.mass_col.is_some()))
+    }
+
+    fn nonlinear_parts(&self, coeffs: &[Option<TokenStream>]) -> NonlinearParts {
+        let n = self.n;
+        let n_l = usize_lit(n);
+        let nn_l = usize_lit(2 * n);
+        let vec_n = svector(n);
+        let mat_nn = smatrix(n, n);
+        let mat_rows = smatrix(n, 2 * n);
+        let mut consts = Vec::new();
+        let mut rhs_loops = Vec::new();
+        let mut jac_loops = Vec::new();
+        let mut binds = Vec::new();
+        let mut params: Vec<Param> = Vec::new();
+        let mut has_r = false;
+        let has_m = self.has_mass_products();
+        for (g, c) in self.nonlinear.iter().zip(coeffs) {
+            // The group's coefficient: motion part times run-time constants.
+            let mut parts: Vec<TokenStream> = c.iter().cloned().collect();
+            if !g.params.is_empty() {
+                parts.push(self.product(&g.params));
+                for (sr, _) in &g.params {
+                    if let Some(p) = self
+                        .params
+                        .iter()
+                        .find(|p| p.signal == sr.signal && p.derivative == sr.derivative)
+                        && !params.iter().any(|q| q.name == p.name)
+                    {
+                        params.push(p.clone());
+                    }
+                }
+            }
+            let k = if parts.is_empty() {
+                None
+            } else {
+                let id = format_ident!("k_{}", g.name.to_lowercase());
+                let mut it = parts.into_iter();
+                let first = it.next().unwrap_or_default();
+                let e = it.fold(first, |a, b| quote!(#a * #b));
+                binds.push(quote!(let #id = #e;));
+                Some(quote!(#id))
+            };
+            let scaled = |v: TokenStream| match &k {
+                Some(k) => quote!(#k * #v),
+                None => v,
+            };
+            // Tables by kind (residual or mass) and arity.
+            let mut tables: BTreeMap<(bool, usize), Vec<(&EntryKey, f64)>> = BTreeMap::new();
+            for (key, v) in &g.entries {
+                tables
+                    .entry((key.mass_col.is_some(), key.state.len()))
+                    .or_default()
+                    .push((key, *v));
+            }
+            let terms_doc = g
+                .terms
+                .iter()
+                .map(|t| format!("- `{t}`"))
+                .collect::<Vec<_>>()
+                .join("\n");
+            for ((mass, arity), entries) in tables {
+                let name = format_ident!("{}{arity}_{}", if mass { "MQ" } else { "R" }, g.name);
+                let len = usize_lit(entries.len());
+                let arity_l = usize_lit(arity);
+                let rows: Vec<TokenStream> = entries
+                    .iter()
+                    .map(|(key, v)| {
+                        let i = usize_lit(key.row);
+                        let st = key.state.iter().map(|x| usize_lit(*x));
+                        let v = lit(*v);
+                        match key.mass_col {
+                            Some(j) => {
+                                let j = usize_lit(j);
+                                quote!((#i, #j, [#(#st),*], #v))
+                            }
+                            None => quote!((#i, [#(#st),*], #v)),
+                        }
+                    })
+                    .collect();
+                let vars: Vec<Ident> = (0..arity).map(|a| format_ident!("s{a}")).collect();
+                let prod: TokenStream = {
+                    let ys: Vec<TokenStream> = vars.iter().map(|v| quote!(y[#v])).collect();
+                    let mut it = ys.into_iter();
+                    let first = it.next().unwrap_or_else(|| quote!(1.0));
+                    it.fold(first, |a, b| quote!(#a * #b))
+                };
+                // The product of all factors but one, for each one.
+                let partials: Vec<(Ident, TokenStream)> = (0..arity)
+                    .map(|skip| {
+                        let ys: Vec<TokenStream> = vars
+                            .iter()
+                            .enumerate()
+                            .filter(|(a, _)| *a != skip)
+                            .map(|(_, v)| quote!(y[#v]))
+                            .collect();
+                        let mut it = ys.into_iter();
+                        let e = match it.next() {
+                            None => quote!(1.0),
+                            Some(first) => it.fold(first, |a, b| quote!(#a * #b)),
+                        };
+                        (vars[skip].clone(), e)
+                    })
+                    .collect();
+                let d = if mass {
+                    doc(&format!(
+                        "Entries `(row, column, [state indices], value)` of the state-dependent \
+                         mass matrix `M(q)[row, column] += {}value * prod y[state]`, multiplied by \
+                         `{}`, from:\n{terms_doc}",
+                        if k.is_some() { "c * " } else { "" },
+                        self.render_poly(&g.poly)
+                    ))
+                } else {
+                    doc(&format!(
+                        "Entries `(row, [state indices], value)` of the residual \
+                         `r[row] += {}value * prod y[state]` (state `y = [q; qdot]`), multiplied \
+                         by `{}`, from:\n{terms_doc}",
+                        if k.is_some() { "c * " } else { "" },
+                        self.render_poly(&g.poly)
+                    ))
+                };
+                if mass {
+                    consts.push(quote!(#d const #name: [(usize, usize, [usize; #arity_l], f64); #len] = [#(#rows),*];));
+                    let sv = scaled(quote!(v));
+                    rhs_loops.push(quote! {
+                        for &(i, j, [#(#vars),*], v) in &Self::#name {
+                            m2[(i, j)] += #sv * #prod;
+                        }
+                    });
+                    let ds = partials.iter().map(|(s, e)| quote!(d[(i, #s)] += w * #e;));
+                    jac_loops.push(quote! {
+                        for &(i, j, [#(#vars),*], v) in &Self::#name {
+                            let v = #sv;
+                            m2[(i, j)] += v * #prod;
+                            let w = v * qdd[j];
+                            #(#ds)*
+                        }
+                    });
+                } else {
+                    has_r = true;
+                    consts.push(quote!(#d const #name: [(usize, [usize; #arity_l], f64); #len] = [#(#rows),*];));
+                    let sv = scaled(quote!(v));
+                    rhs_loops.push(quote! {
+                        for &(i, [#(#vars),*], v) in &Self::#name {
+                            r[i] += #sv * #prod;
+                        }
+                    });
+                    let ds = partials.iter().map(|(s, e)| quote!(d[(i, #s)] += v * #e;));
+                    jac_loops.push(quote! {
+                        for &(i, [#(#vars),*], v) in &Self::#name {
+                            let v = #sv;
+                            #(#ds)*
+                        }
+                    });
+                }
+            }
+        }
+        let param_binds: Vec<TokenStream> = params
+            .iter()
+            .map(|p| {
+                let id = format_ident!("{}", p.name);
+                quote!(let #id = self.#id;)
+            })
+            .collect();
+        let r_decl = if has_r {
+            quote!(let mut r: #vec_n = <#vec_n>::zeros();)
+        } else {
+            quote!()
+        };
+        let m_decl = if has_m {
+            quote!(let mut m2: #mat_nn = <#mat_nn>::zeros();)
+        } else {
+            quote!()
+        };
+        let solve = match (has_m, has_r) {
+            (false, _) => quote!(qdd.gemv(-1.0, &Self::MASS_INV, &r, 1.0);),
+            (true, r) => {
+                let lhs = if r {
+                    quote!(m2 * qdd + r)
+                } else {
+                    quote!(m2 * qdd)
+                };
+                quote! {
+                    // a = M(q)^-1 (F - G qd - K q - r) = qdd_lin - M(q)^-1 (M2(q) qdd_lin + r),
+                    // with M(q) = M + M2(q) and qdd_lin = M^-1 (F - G qd - K q).
+                    let lhs: #vec_n = #lhs;
+                    match (Self::MASS + m2).lu().solve(&lhs) {
+                        ::core::option::Option::Some(x) => qdd -= x,
+                        ::core::option::Option::None => qdd.fill(f64::NAN),
+                    }
+                }
+            }
+        };
+        let rhs_tail = quote! {
+            #(#param_binds)*
+            #(#binds)*
+            #r_decl
+            #m_decl
+            #(#rhs_loops)*
+            #solve
+        };
+        let qdd_bind = if has_m {
+            quote! {
+                let mut dy = <::kanegen_runtime::nalgebra::SVector<f64, #nn_l>>::zeros();
+                ::kanegen_runtime::system::FirstOrderSystem::rhs_inplace(self, t, y, &mut dy);
+                let qdd: #vec_n = dy.fixed_rows::<#n_l>(#n_l).into_owned();
+            }
+        } else {
+            quote!()
+        };
+        let corr = if has_m {
+            quote! {
+                let lin: #mat_rows = jac.fixed_view::<#n_l, #nn_l>(#n_l, 0).into_owned();
+                let lhs: #mat_rows = m2 * lin + d;
+                let corr: #mat_rows = match (Self::MASS + m2).lu().solve(&lhs) {
+                    ::core::option::Option::Some(x) => x,
+                    ::core::option::Option::None => <#mat_rows>::from_element(f64::NAN),
+                };
+            }
+        } else {
+            quote!(let corr: #mat_rows = Self::MASS_INV * d;)
+        };
+        let jac_body = quote! {
+            #qdd_bind
+            #(#param_binds)*
+            #(#binds)*
+            let mut d: #mat_rows = <#mat_rows>::zeros();
+            #m_decl
+            #(#jac_loops)*
+            #corr
+            let mut lower = jac.fixed_view_mut::<#n_l, #nn_l>(#n_l, 0);
+            lower -= corr;
+        };
+        NonlinearParts {
+            consts,
+            rhs_tail,
+            jac_body,
+            params,
+        }
     }
 }
 
@@ -1115,7 +1757,29 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
     }
 
     // ---- rhs, jacobian, physical matrices -----------------------------------
-    let (prelude, coeffs, uses_t) = plan.motion_prelude(&groups);
+    // Product terms (a higher-order model): their motion factors are read
+    // with the linear groups' (one motion evaluation per call).
+    let product_groups = plan.product_motion_groups();
+    let mut motion_groups = groups.clone();
+    motion_groups.extend(product_groups.iter());
+    let (prelude, mut coeffs, uses_t) = plan.motion_prelude(&motion_groups);
+    let product_coeffs = coeffs.split_off(groups.len());
+    let nonlinear = (!plan.nonlinear.is_empty()).then(|| plan.nonlinear_parts(&product_coeffs));
+    if let Some(nl) = &nonlinear {
+        consts.extend(nl.consts.iter().cloned());
+        for p in &nl.params {
+            let id = format_ident!("{}", p.name);
+            fields.push((
+                id.clone(),
+                quote!(f64),
+                format!(
+                    "The run-time constant `{}` (a factor of product terms).",
+                    p.name
+                ),
+            ));
+            field_inits.push(quote!(#id));
+        }
+    }
     let t_arg = if uses_t { quote!(t) } else { quote!(_t) };
     // Block structure: `A_g = -M^-1 [K_g G_g]` is nonzero only in the rows
     // of the mass components that `K_g`, `G_g` touch, so sparse groups are
@@ -1191,12 +1855,33 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
     if !first_dense_const {
         rhs.insert(0, quote!(let mut qdd: #vec_n = #init_b;));
     }
-    if rhs.len() == 1 {
+    if rhs.len() == 1 && nonlinear.is_none() {
         // Nothing accumulates: bind immutably.
         let r = rhs[0].to_string().replacen("let mut qdd", "let qdd", 1);
         rhs[0] = r.parse().unwrap_or_default();
     }
-    let rhs = [rhs_binds, rhs].concat();
+    let mut rhs = [rhs_binds, rhs].concat();
+    if let Some(nl) = &nonlinear {
+        rhs.push(nl.rhs_tail.clone());
+    }
+    let nonlinear_fns = match &nonlinear {
+        None => quote!(),
+        Some(nl) => {
+            let (pre, _, _) = plan.motion_prelude(&product_groups.iter().collect::<Vec<_>>());
+            let body = &nl.jac_body;
+            quote! {
+                fn jacobian_at_inplace(&self, t: f64, y: &#vec_nn, jac: &mut #sq_nn) {
+                    ::kanegen_runtime::system::FirstOrderSystem::jacobian_inplace(self, t, jac);
+                    #pre
+                    #body
+                }
+
+                fn is_affine(&self) -> bool {
+                    false
+                }
+            }
+        }
+    };
     let jac = [jac_binds, jac].concat();
     let lower_decl = if jac.is_empty() {
         quote!()
@@ -1279,7 +1964,9 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
                         .iter()
                         .any(|(s, _)| s.signal == p.signal && s.derivative == p.derivative)
                 })
-            });
+            }) || nonlinear
+                .as_ref()
+                .is_some_and(|nl| nl.params.iter().any(|q| q.name == p.name));
             let id = if used {
                 format_ident!("{}", p.name)
             } else {
@@ -1743,6 +2430,8 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
             }
 
             #ti_fn
+
+            #nonlinear_fns
         }
 
         #allow

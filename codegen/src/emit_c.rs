@@ -543,6 +543,18 @@ pub fn emit_c(x: &CExport<'_>) -> Result<CSource, EmitError> {
     })?;
     let up = pf.to_uppercase();
     let plan = MotionPlan::new(spec)?;
+    if let Some(p) = plan.products.first() {
+        // The C export is linear for now: a higher-order model's products
+        // of coordinates have no place in its `A_g x + B_g` form.
+        return Err(EmitError::ProductTerms {
+            model,
+            order: sys.order,
+            term: p.what.clone(),
+            reason: "the C export supports linear (order-1) models only; \
+                     use the Rust kernels (build.rs) or the generic path for this model"
+                .into(),
+        });
+    }
     let (n, ns) = (plan.n, 2 * plan.n);
     let vars = signal_vars(sys);
     let names = &sys.constants;

@@ -81,6 +81,27 @@ pub(crate) struct MotionGroup {
     pub(crate) slots: BTreeMap<Slot, Vec<Contribution>>,
 }
 
+/// A term of degree 2 or 3 (products of coordinates, a higher-order model):
+/// its factors and its motion factor, folded like the linear terms'.
+#[derive(Clone, Debug)]
+pub(crate) struct ProductContribution {
+    /// Equation family index.
+    pub(crate) e: usize,
+    /// Term index in that family.
+    pub(crate) t: usize,
+    /// Row field (index into the kept fields).
+    pub(crate) row: usize,
+    /// The factors in order (`J`, `K`, `L`): kept field index and
+    /// time-derivative order. A factor of order 2 (only the first: an
+    /// inertia nonlinearity) goes to the state-dependent mass matrix.
+    pub(crate) factors: Vec<(usize, u8)>,
+    /// The folded motion factor: `(run-time parameter factors, varying
+    /// factors) -> coefficient`, no zero coefficient.
+    pub(crate) motion: BTreeMap<(Factors, Factors), f64>,
+    /// The term, rendered (for comments and errors).
+    pub(crate) what: String,
+}
+
 /// The coordinate layout, the mass contributions and the motion groups.
 #[derive(Clone, Debug)]
 pub(crate) struct MotionPlan {
@@ -94,6 +115,9 @@ pub(crate) struct MotionPlan {
     pub(crate) mass: Vec<Contribution>,
     /// The groups, the constant group (`1`) first, then by factor.
     pub(crate) groups: Vec<MotionGroup>,
+    /// The terms of degree 2 and more (empty for a linear model), in table
+    /// order; they are kept out of `mass` and `groups`.
+    pub(crate) products: Vec<ProductContribution>,
 }
 
 /// Lower-case identifier of a name: `w3`, `dw3`, `s_1x` for `1x`.
@@ -159,6 +183,7 @@ impl MotionPlan {
         }
         let field_index = |name: &str| sys.fields.iter().position(|f| f.name == name);
         let mut mass = Vec::new();
+        let mut products = Vec::new();
         let mut groups: BTreeMap<PolyKey, BTreeMap<Slot, Vec<Contribution>>> = BTreeMap::new();
         groups
             .entry(vec![(Vec::new(), 1.0f64.to_bits())])
@@ -169,6 +194,55 @@ impl MotionPlan {
             };
             for (t, term) in eq.terms.iter().enumerate() {
                 let what = render_term(&eq.field, term, &sys.signals);
+                if !term.products.is_empty() {
+                    let mut factors = Vec::new();
+                    for (k, c) in term.factors().enumerate() {
+                        let Some(b) = field_index(&c.field) else {
+                            return Err(EmitError::KernelValue {
+                                model,
+                                what,
+                                message: format!("unknown field `{}`", c.field),
+                            });
+                        };
+                        // Accelerations enter linearly, times a function of
+                        // the coordinates only (the mass matrix M(q)).
+                        let mass_rate = k > 0
+                            && c.order > 0
+                            && term.coordinate.as_ref().is_some_and(|j| j.order == 2);
+                        if c.order > 2 || (k > 0 && c.order > 1) || mass_rate {
+                            return Err(EmitError::UnsupportedOrder {
+                                model,
+                                what,
+                                order: c.order,
+                            });
+                        }
+                        factors.push((b, c.order));
+                    }
+                    let mut motion: BTreeMap<(Factors, Factors), f64> = BTreeMap::new();
+                    for m in &term.motion.terms {
+                        let f = fold_monomial(m, &spec.signal_classes);
+                        if f.coeff != 0.0 {
+                            *motion.entry((f.parameters, f.varying)).or_default() += f.coeff;
+                        }
+                    }
+                    motion.retain(|_, c| *c != 0.0);
+                    if factors[0].1 == 2
+                        && motion.keys().any(|(p, v)| !(p.is_empty() && v.is_empty()))
+                    {
+                        return Err(EmitError::NonConstantMass { model, term: what });
+                    }
+                    if !motion.is_empty() {
+                        products.push(ProductContribution {
+                            e,
+                            t,
+                            row,
+                            factors,
+                            motion,
+                            what,
+                        });
+                    }
+                    continue;
+                }
                 let col = match &term.coordinate {
                     None => None,
                     Some(c) => field_index(&c.field),
@@ -255,6 +329,7 @@ impl MotionPlan {
             n,
             mass,
             groups,
+            products,
         })
     }
 

@@ -370,7 +370,7 @@ pub fn render_term(field: &str, t: &Term, signals: &[String]) -> String {
     let mut s = format!("{field} equations: {} ", t.kind.label());
     let _ = write!(s, "({})", render_motion(&t.motion, signals));
     let _ = write!(s, " * {}", render_kernel(&t.kernel));
-    if let Some(c) = &t.coordinate {
+    for c in t.factors() {
         let _ = write!(s, " * {}{}", "d".repeat(c.order as usize), c.field);
         if c.order > 0 {
             s.push_str(&format!(
@@ -523,8 +523,9 @@ pub fn specialize(
             continue;
         }
         for t in &eq.terms {
-            if let Some(c) = &t.coordinate
-                && index_of(&c.field).is_some_and(|b| !has_modes[b])
+            if let Some(c) = t
+                .factors()
+                .find(|c| index_of(&c.field).is_some_and(|b| !has_modes[b]))
             {
                 dropped.push(Dropped {
                     kind: DroppedKind::Term,
@@ -578,32 +579,49 @@ pub fn specialize(
         }
     }
 
-    // 2. Coupling graph: feeds[b] = fields a whose equations multiply b's coordinates.
-    let mut feeds = vec![BTreeSet::new(); nf];
+    // 2. Coupling graph: a term of field a's equations multiplying the
+    // coordinates of fields b, c, ... (one for a linear term, up to three
+    // for a product) excites a once all of b, c, ... are excited: a product
+    // with one factor identically zero vanishes. The excited set is the
+    // least fixed point, so a field whose every term needs itself (or
+    // another resting field) stays at rest, as in the linear case.
     let mut forced = vec![false; nf];
+    // (a, the other factor fields) per coordinate term.
+    let mut couplings: Vec<(usize, BTreeSet<usize>)> = Vec::new();
     for (a, terms) in families.iter().enumerate() {
         for t in terms {
-            match &t.coordinate {
-                None => forced[a] = true,
-                Some(c) => {
-                    if let Some(b) = index_of(&c.field)
-                        && b != a
-                    {
-                        feeds[b].insert(a);
-                    }
-                }
+            if t.coordinate.is_none() {
+                forced[a] = true;
+                continue;
             }
+            let fs: BTreeSet<usize> = t.factors().filter_map(|c| index_of(&c.field)).collect();
+            couplings.push((a, fs));
         }
     }
     let mut excited: Vec<bool> = (0..nf)
         .map(|a| has_modes[a] && (forced[a] || scene.starts_nonzero(field_names[a])))
         .collect();
-    let mut stack: Vec<usize> = (0..nf).filter(|a| excited[*a]).collect();
-    while let Some(b) = stack.pop() {
-        for &a in &feeds[b] {
-            if has_modes[a] && !excited[a] {
-                excited[a] = true;
-                stack.push(a);
+    loop {
+        let mut changed = false;
+        for (a, fs) in &couplings {
+            if has_modes[*a] && !excited[*a] && fs.iter().all(|b| excited[*b]) {
+                excited[*a] = true;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    // feeds[b] = fields a whose equations multiply b's coordinates in a term
+    // that can be nonzero (all its factor fields excited).
+    let mut feeds = vec![BTreeSet::new(); nf];
+    for (a, fs) in &couplings {
+        if fs.iter().all(|b| excited[*b]) {
+            for &b in fs {
+                if b != *a {
+                    feeds[b].insert(*a);
+                }
             }
         }
     }
@@ -678,9 +696,10 @@ pub fn specialize(
         }
         let mut terms = Vec::new();
         for t in &families[a] {
-            if let Some(c) = &t.coordinate
-                && let Some(b) = index_of(&c.field)
-                && !keep[b]
+            if let Some(b) = t
+                .factors()
+                .filter_map(|c| index_of(&c.field))
+                .find(|b| !keep[*b])
             {
                 dropped.push(Dropped {
                     kind: DroppedKind::Term,
