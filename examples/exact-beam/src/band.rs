@@ -79,7 +79,11 @@ mod tests {
         let b = DVector::from_fn(n, |i, _| (i as f64).sin());
         let ours = solve(&a, w, &b).unwrap();
         let dense = a.clone().lu().solve(&b).unwrap();
-        assert!((&ours - &dense).amax() < 1e-12 * dense.amax(), "{}", (&ours - &dense).amax());
+        assert!(
+            (&ours - &dense).amax() < 1e-12 * dense.amax(),
+            "{}",
+            (&ours - &dense).amax()
+        );
     }
 
     /// A zero leading pivot falls back to pivoting instead of failing.

@@ -86,7 +86,10 @@ impl Request {
             .map_err(|e| kanegen_engine::Error::new(e.to_string()))?;
         let history = kanegen_engine::run(&scene, &|_| {})?;
         if let Some(stop) = &history.stop {
-            return Err(kanegen_engine::Error::new(format!("{name}: the run stopped early: {stop:?}")).into());
+            return Err(kanegen_engine::Error::new(format!(
+                "{name}: the run stopped early: {stop:?}"
+            ))
+            .into());
         }
         let u2 = history
             .column("tip_u2")

@@ -117,8 +117,8 @@ pub fn density(a: [f64; 2], b: [f64; 2], ea: f64, ei: f64) -> Density {
         gradient[i] = ea * eps * de[i] + ei * k * dk_a[i];
         gradient[2 + i] = ei * k * dk_b[i];
         for j in 0..2 {
-            hessian[i][j] =
-                ea * (de[i] * de[j] + eps * d2e[i][j]) + ei * (dk_a[i] * dk_a[j] + k * d2k_aa[i][j]);
+            hessian[i][j] = ea * (de[i] * de[j] + eps * d2e[i][j])
+                + ei * (dk_a[i] * dk_a[j] + k * d2k_aa[i][j]);
             let ab = ei * (dk_a[i] * dk_b[j] + k * d2k_ab[i][j]);
             hessian[i][2 + j] = ab;
             hessian[2 + j][i] = ab;
@@ -182,7 +182,11 @@ mod tests {
         let b = [-(1.0 + e) * s / radius, (1.0 + e) * c / radius];
         let d = density(a, b, 1.0, 1.0);
         assert!((d.stretch - e).abs() < 1e-14, "{}", d.stretch);
-        assert!((d.curvature - 1.0 / radius).abs() < 1e-14, "{}", d.curvature);
+        assert!(
+            (d.curvature - 1.0 / radius).abs() < 1e-14,
+            "{}",
+            d.curvature
+        );
     }
 
     /// Hermite interpolation reproduces cubics exactly, with derivatives.

@@ -138,7 +138,10 @@ pub fn simulate(
 ) -> Result<Response, Error> {
     motion.check()?;
     if !(s.step.is_finite() && s.step > 0.0) {
-        return Err(Error::Input(format!("time step {} must be positive", s.step)));
+        return Err(Error::Input(format!(
+            "time step {} must be positive",
+            s.step
+        )));
     }
     if !(0.0..=1.0).contains(&s.rho_inf) {
         return Err(Error::Input(format!(
@@ -163,7 +166,14 @@ pub fn simulate(
     let mut v = DVector::zeros(n);
     // The initial acceleration from the equations at t = 0.
     let el = model.elastic(&q);
-    let r0 = residual(model, &motion.at(0.0), &q, &v, &DVector::zeros(n), &el.force);
+    let r0 = residual(
+        model,
+        &motion.at(0.0),
+        &q,
+        &v,
+        &DVector::zeros(n),
+        &el.force,
+    );
     let mut acc = -model
         .mass()
         .clone()

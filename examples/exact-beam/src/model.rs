@@ -346,7 +346,9 @@ impl Model {
     pub fn frequencies_at_rest(&self) -> Result<(Vec<f64>, Vec<f64>), Error> {
         let k = self.elastic(&self.straight()).stiffness;
         let component = |c: usize| -> Result<Vec<f64>, Error> {
-            let idx: Vec<usize> = (0..self.dofs()).filter(|i| self.free[*i] % 2 == c).collect();
+            let idx: Vec<usize> = (0..self.dofs())
+                .filter(|i| self.free[*i] % 2 == c)
+                .collect();
             let n = idx.len();
             let kc = DMatrix::from_fn(n, n, |i, j| k[(idx[i], idx[j])]);
             let mc = DMatrix::from_fn(n, n, |i, j| self.mass[(idx[i], idx[j])]);
@@ -364,7 +366,9 @@ impl Model {
     /// fails in a load step.
     pub fn static_tip_load(&self, p: [f64; 2], increments: usize) -> Result<DVector<f64>, Error> {
         if increments == 0 {
-            return Err(Error::Input("a static solve needs at least one load increment".into()));
+            return Err(Error::Input(
+                "a static solve needs at least one load increment".into(),
+            ));
         }
         let mut q = self.straight();
         for step in 1..=increments {
@@ -376,9 +380,10 @@ impl Model {
             for _ in 0..50 {
                 let el = self.elastic(&q);
                 let r = &el.force - &load;
-                let dq = crate::band::solve(&el.stiffness, self.half_band(), &r).ok_or_else(|| {
-                    Error::Numerics(format!("singular stiffness in load step {step}"))
-                })?;
+                let dq =
+                    crate::band::solve(&el.stiffness, self.half_band(), &r).ok_or_else(|| {
+                        Error::Numerics(format!("singular stiffness in load step {step}"))
+                    })?;
                 q -= &dq;
                 if dq.amax() <= 1e-13 * self.beam.length {
                     converged = true;
