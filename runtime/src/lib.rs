@@ -12,6 +12,7 @@ pub mod generic;
 pub mod integrate;
 pub mod ir;
 pub mod kernels;
+pub(crate) mod linalg;
 pub mod modes;
 pub mod motion;
 pub mod profile;

@@ -31,7 +31,7 @@ pub fn solve(a: &DMatrix<f64>, half_band: usize, b: &DVector<f64>) -> Option<DVe
     let mut x = b.clone();
     for k in 0..n {
         let pivot = band[at(k, k)];
-        if !(pivot.abs() > 1e-13 * scale) {
+        if pivot.abs() <= 1e-13 * scale || !pivot.is_finite() {
             return a.clone().lu().solve(b);
         }
         for i in (k + 1)..(k + w + 1).min(n) {

@@ -129,7 +129,7 @@ pub fn compare(exact: &Response, times: &[f64], u2: &[f64]) -> Result<Comparison
         )));
     }
     let peak_exact = exact.peak_u2();
-    if !(peak_exact > 0.0) {
+    if peak_exact <= 0.0 || !peak_exact.is_finite() {
         return Err(Error::Input("the exact beam's tip does not move".into()));
     }
     let peak_model = u2.iter().fold(0.0_f64, |m, v| m.max(v.abs()));

@@ -27,7 +27,7 @@
 
 use crate::assemble::KernelTensor;
 use crate::ir::{MotionPoly, TermKind};
-use crate::integrate::linalg::{lu_factor, lu_solve};
+use crate::linalg::{lu_factor, lu_solve};
 use nalgebra::{DMatrix, DVector};
 use std::ops::Range;
 

@@ -87,7 +87,7 @@
 
 use nalgebra::{DMatrix, DVector, DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
-use super::linalg::{lu_factor, lu_solve};
+use crate::linalg::{lu_factor, lu_solve};
 use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, first_guess};
 use crate::system::FirstOrderSystem;
 

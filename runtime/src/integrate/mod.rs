@@ -37,7 +37,6 @@ mod dop853;
 mod dopri5;
 mod dormand_prince;
 mod exact;
-pub(crate) mod linalg;
 mod magnus;
 mod radau5;
 mod rk4;

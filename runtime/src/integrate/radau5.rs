@@ -48,7 +48,7 @@
 
 use nalgebra::{DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
-use super::linalg::{lu_factor, lu_factor_complex, lu_solve, lu_solve_complex};
+use crate::linalg::{lu_factor, lu_factor_complex, lu_solve, lu_solve_complex};
 use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, first_guess};
 use crate::system::FirstOrderSystem;
 

@@ -48,7 +48,7 @@
 
 use nalgebra::{DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
-use super::linalg::{lu_factor, lu_solve};
+use crate::linalg::{lu_factor, lu_solve};
 use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, first_guess, hermite};
 use crate::system::FirstOrderSystem;
 

@@ -78,6 +78,7 @@ pub(crate) fn lu_solve<D: Dim>(
 
 /// Complex [`lu_factor`]: the matrix is `re + i im`, factored in place in
 /// the two real arrays (pivoting on the modulus).
+#[cfg_attr(not(feature = "solvers"), allow(dead_code))] // only Radau5 uses complex systems
 pub(crate) fn lu_factor_complex<D: Dim>(
     re: &mut OMatrix<f64, D, D>,
     im: &mut OMatrix<f64, D, D>,
@@ -128,6 +129,7 @@ where
 
 /// Solve `(re + i im) x = br + i bi` in place with factors from
 /// [`lu_factor_complex`].
+#[cfg_attr(not(feature = "solvers"), allow(dead_code))] // only Radau5 uses complex systems
 pub(crate) fn lu_solve_complex<D: Dim>(
     re: &OMatrix<f64, D, D>,
     im: &OMatrix<f64, D, D>,
