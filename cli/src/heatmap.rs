@@ -253,8 +253,9 @@ fn title(map: &Map<'_>) -> String {
         Metric::MaxAbsDifference => format!("{} m", map.tol),
         _ => format!("{} %", 100.0 * map.tol),
     };
+    let (judged, reference) = map.metric.judged();
     format!(
-        "CL against HDV: {} (tolerance {tol})",
+        "{judged} against {reference}: {} (tolerance {tol})",
         map.metric.name().replace('-', " ")
     )
 }

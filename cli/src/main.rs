@@ -81,6 +81,12 @@ enum Command {
         /// is replaced only once the new one is complete.
         #[arg(short, long, value_name = "OUT.csv")]
         output: Option<PathBuf>,
+        /// Also estimate the linear model's own linearization error: run
+        /// the scene again at order 3 and report, on standard error, how far
+        /// order 1 is from it (relative to the peak tip deflection). The
+        /// model must be accurate to order 3 (`hdv` is, `cl` is not).
+        #[arg(long)]
+        linearization_error: bool,
     },
     /// Reproduce the seed paper's five scenes (spin-up with Ts = 240 s and
     /// Ts = 15 s), each with CL and HDV: CSVs, plots (PNG, SVG) and
@@ -173,7 +179,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     install_interrupt_handler();
     let result = match cli.command {
-        Command::Simulate { scene, output } => commands::simulate::run(&scene, output.as_deref()),
+        Command::Simulate {
+            scene,
+            output,
+            linearization_error,
+        } => commands::simulate::run(&scene, output.as_deref(), linearization_error),
         Command::Reproduce { out, jobs, quick } => commands::reproduce::run(&out, jobs, quick),
         Command::Audit {
             model,

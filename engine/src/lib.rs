@@ -6,7 +6,8 @@
 //! FMU exporter, a user's program): it loads a scene ([`Scene`], the same
 //! TOML file a build script hands to `kanegen::Config::scene_file`), runs
 //! it ([`simulate`] streams rows to a [`RowSink`], [`run()`] keeps a
-//! [`History`]), judges CL against HDV ([`judge`]), and runs the studies:
+//! [`History`]), judges CL against HDV ([`judge`]) and linear HDV against
+//! its order-3 model ([`linearization`]), and runs the studies:
 //! the seed paper's reproduction ([`reproduce`]), validity maps
 //! ([`sweep`]), work-precision ([`workprecision`]) and natural frequencies
 //! ([`campbell`]). It prints nothing and draws nothing; output files are
@@ -25,6 +26,7 @@
 pub mod campbell;
 pub mod export;
 pub mod judge;
+pub mod linearization;
 pub mod output;
 pub mod report;
 pub mod reproduce;

@@ -260,6 +260,11 @@ pub fn render(results: &[SceneResult], info: &RunInfo) -> String {
         }
         let _ = writeln!(
             o,
+            "- Linearization error of linear HDV (estimated by order {} beside it): {}.",
+            r.linearization.0.order, r.linearization.0
+        );
+        let _ = writeln!(
+            o,
             "- **Verdict on CL: {}** (criterion {}): {}.\n",
             j.verdict.label(),
             j.criterion,
@@ -280,10 +285,16 @@ pub fn render(results: &[SceneResult], info: &RunInfo) -> String {
             work_row(&mut o, "half motion", a);
             work_row(&mut o, "half motion", b);
         }
+        work_row(
+            &mut o,
+            &format!("order {}", r.linearization.0.order),
+            &r.linearization.1,
+        );
         let _ = writeln!(
             o,
-            "\nFiles: `{id}-cl.csv`, `{id}-hdv.csv`{plots}.\n",
+            "\nFiles: `{id}-cl.csv`, `{id}-hdv.csv`, `{id}-hdv-order{order}.csv`{plots}.\n",
             id = r.seed.id,
+            order = r.linearization.0.order,
             plots = if info.quick {
                 String::new()
             } else {

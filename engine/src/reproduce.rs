@@ -1,6 +1,7 @@
 //! The seed paper's study: its five scenes, each with CL and HDV (and
 //! again with one more mode per field, and with the motion halved where
-//! criterion 5 needs it), judged by [`crate::judge`].
+//! criterion 5 needs it), judged by [`crate::judge`]; HDV also at order 3,
+//! for its own linearization error ([`crate::linearization`]).
 
 use std::path::Path;
 use std::sync::Mutex;
@@ -8,6 +9,7 @@ use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 use crate::Error;
 use crate::judge::{self, Judgement};
+use crate::linearization::{self, LinearizationError};
 use crate::run::{self as engine, History, StiffnessProbe};
 use crate::seeds::{SEEDS, Seed};
 use kanegen::scene_file::Scene;
@@ -42,6 +44,9 @@ pub enum Variant {
     PlusOne,
     /// Every motion signal halved.
     HalfMotion,
+    /// The scene at [`linearization::ESTIMATE_ORDER`] (HDV only): linear
+    /// HDV's own linearization error.
+    HigherOrder,
 }
 
 /// Everything measured on one scene.
@@ -63,6 +68,9 @@ pub struct SceneResult {
     pub judgement: Judgement,
     /// Mode convergence of CL and HDV (not checked with `--quick`).
     pub convergence: Option<(judge::Convergence, judge::Convergence)>,
+    /// Linear HDV's estimated linearization error, and the order-3 run
+    /// behind it.
+    pub linearization: (LinearizationError, History),
 }
 
 struct Job {
@@ -87,6 +95,14 @@ fn variant_scene(base: &Scene, model: &str, variant: Variant) -> Scene {
         Variant::HalfMotion => {
             for (_, sig) in &mut s.motion {
                 *sig = sig.scaled(0.5);
+            }
+        }
+        Variant::HigherOrder => {
+            if let Ok(higher) = linearization::higher_order_scene(&s) {
+                s = higher;
+            } else {
+                // Reported by the run itself, with the model's reason.
+                s.order = linearization::ESTIMATE_ORDER;
             }
         }
     }
@@ -218,6 +234,12 @@ pub fn measure(
                 });
             }
         }
+        jobs.push(Job {
+            scene: k,
+            model: "hdv",
+            variant: Variant::HigherOrder,
+            spec: variant_scene(s, "hdv", Variant::HigherOrder),
+        });
     }
     let total: u64 = jobs
         .iter()
@@ -275,6 +297,13 @@ pub fn measure(
         } else {
             None
         };
+        let higher = take(&mut results, k, "hdv", Variant::HigherOrder);
+        let estimate = linearization::compare(
+            &hdv,
+            &higher,
+            linearization::ESTIMATE_ORDER,
+            scene.beam.length,
+        );
         let probe = engine::stiffness_probe(&scene, 400)?;
         let judgement = judge::judge(&cl, &hdv, half.as_ref().map(|(a, b)| (a, b)), &probe);
         let convergence = plus_one
@@ -289,6 +318,7 @@ pub fn measure(
             probe,
             judgement,
             convergence,
+            linearization: (estimate, higher),
         });
     }
     Ok(out)

@@ -43,6 +43,7 @@ use kanegen_runtime::frequencies::SteadyModel;
 
 use crate::Error;
 use crate::judge;
+use crate::linearization;
 use crate::run::{self as engine, History, Stop};
 use kanegen::scene_file::Scene;
 
@@ -57,6 +58,12 @@ pub enum Metric {
     /// `|f_CL - f_HDV| / f_HDV` of the mean oscillation frequencies (from
     /// zero crossings; `NaN` with fewer than three crossings).
     FrequencyError,
+    /// Linear HDV's own linearization error, estimated by running HDV at
+    /// order 3 beside it: `max_t |HDV_1 - HDV_3| / max_t |HDV_3|` of the
+    /// transverse tip displacement (dimensionless; see
+    /// [`crate::linearization`]). It judges linear HDV, not CL: where it
+    /// exceeds the tolerance, linear HDV itself is not good enough.
+    HdvLinearizationError,
 }
 
 impl Metric {
@@ -67,26 +74,32 @@ impl Metric {
             Metric::PeakRelativeDifference => "peak-relative-difference",
             Metric::MaxAbsDifference => "max-abs-difference",
             Metric::FrequencyError => "frequency-error",
+            Metric::HdvLinearizationError => "hdv-linearization-error",
+        }
+    }
+
+    /// The model the metric judges, and the reference it is measured
+    /// against.
+    #[must_use]
+    pub fn judged(self) -> (&'static str, &'static str) {
+        match self {
+            Metric::HdvLinearizationError => ("linear HDV", "HDV at order 3"),
+            _ => ("CL", "HDV"),
         }
     }
 
     /// The metric named `name` (as in a CSV header).
     #[must_use]
     pub fn from_name(name: &str) -> Option<Metric> {
-        [
-            Metric::PeakRelativeDifference,
-            Metric::MaxAbsDifference,
-            Metric::FrequencyError,
-        ]
-        .into_iter()
-        .find(|m| m.name() == name)
+        Metric::ALL.into_iter().find(|m| m.name() == name)
     }
 
     /// Every metric, in the order the help lists them.
-    pub const ALL: [Metric; 3] = [
+    pub const ALL: [Metric; 4] = [
         Metric::PeakRelativeDifference,
         Metric::MaxAbsDifference,
         Metric::FrequencyError,
+        Metric::HdvLinearizationError,
     ];
 
     /// Unit for labels.
@@ -780,14 +793,15 @@ impl Record {
         !self.hdv_diverged && !self.status.contains("solver-failed")
     }
 
-    /// CL fails here: it diverged, or the metric exceeds `tol`. `None` where
-    /// the reference failed or the metric is undefined.
+    /// The judged model ([`Metric::judged`]) fails here: the metric exceeds
+    /// `tol`, or, for CL, it diverged. `None` where the reference failed or
+    /// the metric is undefined.
     #[must_use]
-    pub fn measured_fails(&self, tol: f64) -> Option<bool> {
+    pub fn measured_fails(&self, metric: Metric, tol: f64) -> Option<bool> {
         if !self.judgeable() {
             return None;
         }
-        if self.cl_diverged {
+        if self.cl_diverged && metric != Metric::HdvLinearizationError {
             return Some(true);
         }
         (!self.metric.is_nan()).then_some(self.metric > tol)
@@ -824,14 +838,18 @@ impl Record {
         match metric {
             Metric::PeakRelativeDifference => Some(g),
             Metric::FrequencyError => Some(((1.0 + g).max(0.0)).sqrt() - 1.0),
-            Metric::MaxAbsDifference => None,
+            Metric::MaxAbsDifference | Metric::HdvLinearizationError => None,
         }
     }
 
     /// The predictors say CL fails at tolerance `tol`: predicted divergence,
-    /// predicted error above `tol`, or predicted HDV buckling.
+    /// predicted error above `tol`, or predicted HDV buckling. `None` for a
+    /// metric that does not judge CL.
     #[must_use]
     pub fn predicted_fails(&self, metric: Metric, tol: f64) -> Option<bool> {
+        if metric.judged().0 != "CL" {
+            return None;
+        }
         let parts = [
             self.predicted_divergence(),
             self.predicted_error(metric).map(|e| e.abs() > tol),
@@ -917,7 +935,8 @@ fn stop_status(model: &str, h: &History, out: &mut Vec<String>) {
     }
 }
 
-/// Run CL and HDV on `scene` (its `model` is ignored) and measure.
+/// Run CL and HDV on `scene` (its `model` is ignored) and measure; for
+/// [`Metric::HdvLinearizationError`] also HDV at order 3.
 ///
 /// # Errors
 /// A model that cannot be assembled for these parameters (not numerical
@@ -946,10 +965,22 @@ pub fn measure(
             (Some(c), Some(h)) => ((c - h) / h).abs(),
             _ => f64::NAN,
         },
+        Metric::HdvLinearizationError => f64::NAN,
     };
     let mut status = Vec::new();
     stop_status("cl", &cl, &mut status);
     stop_status("hdv", &hdv, &mut status);
+    let value = if metric == Metric::HdvLinearizationError {
+        let (estimate, higher) = linearization::estimate(&with("hdv"), Some(&hdv), &|_| {})?;
+        stop_status("hdv-order3", &higher, &mut status);
+        if higher.stop.is_some() {
+            f64::NAN
+        } else {
+            estimate.history
+        }
+    } else {
+        value
+    };
     Ok(Record {
         index,
         values,

@@ -371,7 +371,12 @@ pub fn summary(table: &Table, tol: f64, shape: &[usize], csv: Option<&Path>) -> 
         _ => format!("{} %", 100.0 * tol),
     };
     let mut s = String::new();
-    let _ = writeln!(s, "# Validity map: CL against HDV, {}\n", m.name());
+    let (judged_model, reference) = m.judged();
+    let _ = writeln!(
+        s,
+        "# Validity map: {judged_model} against {reference}, {}\n",
+        m.name()
+    );
     if let Some(c) = csv {
         let _ = writeln!(s, "- CSV: `{}`", c.display());
     }
@@ -395,16 +400,26 @@ pub fn summary(table: &Table, tol: f64, shape: &[usize], csv: Option<&Path>) -> 
     let judged: Vec<_> = rs.iter().filter(|r| r.judgeable()).collect();
     let fails = judged
         .iter()
-        .filter(|r| r.measured_fails(tol) == Some(true))
+        .filter(|r| r.measured_fails(m, tol) == Some(true))
         .count();
     let diverged = judged.iter().filter(|r| r.cl_diverged).count();
-    let _ = writeln!(
-        s,
-        "- tolerance: {tol_text}; CL fails (diverges, or {} above the tolerance) at {fails} of {} judged points ({}); it diverges at {diverged}",
-        m.name(),
-        judged.len(),
-        pct(fails, judged.len())
-    );
+    if m == Metric::HdvLinearizationError {
+        let _ = writeln!(
+            s,
+            "- tolerance: {tol_text}; linear HDV fails ({} above the tolerance) at {fails} of {} judged points ({}); CL diverges at {diverged}",
+            m.name(),
+            judged.len(),
+            pct(fails, judged.len())
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "- tolerance: {tol_text}; CL fails (diverges, or {} above the tolerance) at {fails} of {} judged points ({}); it diverges at {diverged}",
+            m.name(),
+            judged.len(),
+            pct(fails, judged.len())
+        );
+    }
     let unjudged = rs.len() - judged.len();
     if unjudged > 0 {
         let _ = writeln!(
@@ -412,11 +427,22 @@ pub fn summary(table: &Table, tol: f64, shape: &[usize], csv: Option<&Path>) -> 
             "- not judged: {unjudged} points where the HDV reference diverged or a solver failed"
         );
     }
-    let bounded = range_of(judged.iter().filter(|r| !r.cl_diverged).map(|r| r.metric));
+    let judges_cl = judged_model == "CL";
+    let bounded = range_of(
+        judged
+            .iter()
+            .filter(|r| !judges_cl || !r.cl_diverged)
+            .map(|r| r.metric),
+    );
     let _ = writeln!(
         s,
-        "- {} where CL stays bounded: {}",
+        "- {} {}: {}",
         m.name(),
+        if judges_cl {
+            "where CL stays bounded"
+        } else {
+            "over the judged points"
+        },
         show_range(bounded, m.unit())
     );
     let _ = writeln!(s, "\n## Cheap predictors against the measurement\n");
@@ -448,7 +474,7 @@ pub fn summary(table: &Table, tol: f64, shape: &[usize], csv: Option<&Path>) -> 
     let err = agreement(rs.iter().map(|r| {
         (
             r.predicted_error(m).map(|e| e.abs() > tol),
-            r.measured_fails(tol)
+            r.measured_fails(m, tol)
                 .filter(|_| !r.cl_diverged)
                 .map(|_| r.metric > tol),
         )
@@ -480,7 +506,7 @@ pub fn summary(table: &Table, tol: f64, shape: &[usize], csv: Option<&Path>) -> 
     }
     let all = agreement(
         rs.iter()
-            .map(|r| (r.predicted_fails(m, tol), r.measured_fails(tol))),
+            .map(|r| (r.predicted_fails(m, tol), r.measured_fails(m, tol))),
     );
     if all.1 > 0 {
         let _ = writeln!(

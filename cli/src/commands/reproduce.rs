@@ -145,6 +145,10 @@ pub fn run(out: &Path, jobs: Option<usize>, quick: bool) -> Result<(), CliError>
             reproduce::write_csv(&out.join(&name), h, &r.scene.solve.outputs)?;
             files.push(name);
         }
+        let (estimate, higher) = &r.linearization;
+        let name = format!("{}-hdv-order{}.csv", r.seed.id, estimate.order);
+        reproduce::write_csv(&out.join(&name), higher, &r.scene.solve.outputs)?;
+        files.push(name);
         if !quick {
             draw(r, &out.join(r.seed.id))?;
             files.push(format!("{}.png", r.seed.id));

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use kanegen_engine::output::AtomicFile;
-use kanegen_engine::{CsvSink, Scene, Stop, simulate};
+use kanegen_engine::{CsvSink, Scene, Stop, linearization, simulate};
 
 use crate::CliError;
 
@@ -17,11 +17,23 @@ use crate::CliError;
 /// `OUT.csv` is left untouched, so a failed rerun never destroys a finished
 /// result.
 ///
+/// With `linearization_error`, the scene is run again at order 3 once its
+/// rows are written, and the estimate goes to standard error (a failure of
+/// that second run is an error, but the rows stay).
+///
 /// # Errors
 /// A bad scene, a model that cannot be derived or assembled, a solver
 /// failure, or an output that cannot be written.
-pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
+pub fn run(
+    scene_path: &Path,
+    output: Option<&Path>,
+    linearization_error: bool,
+) -> Result<(), CliError> {
     let scene = Scene::load(scene_path)?;
+    if linearization_error {
+        // Refuse before the run, not after it.
+        linearization::higher_order_scene(&scene)?;
+    }
     let wanted = &scene.solve.outputs;
     let (summary, incomplete) = match output {
         Some(path) => {
@@ -59,8 +71,15 @@ pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
             kanegen_engine::run::methods_text(&summary.methods)
         );
     }
+    let estimate = || -> Result<(), CliError> {
+        if linearization_error {
+            let (e, _) = linearization::estimate(&scene, None, &|_| {})?;
+            eprintln!("linearization error of order 1: {e}");
+        }
+        Ok(())
+    };
     match &summary.stop {
-        None => Ok(()),
+        None => estimate(),
         Some(Stop::Diverged { time, reason }) => {
             eprintln!(
                 "warning: the {} model diverged at t = {time} s ({reason}); the rows stop there",
@@ -71,7 +90,7 @@ pub fn run(scene_path: &Path, output: Option<&Path>) -> Result<(), CliError> {
                  above the first bending frequency, which CL cannot stiffen against); remedy: use the hdv \
                  model, or check the motion with `kanegen frequencies`"
             );
-            Ok(())
+            estimate()
         }
         Some(Stop::SolverFailed { time, message }) => Err(CliError::with_detail(
             match &incomplete {

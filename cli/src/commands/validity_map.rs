@@ -28,8 +28,10 @@ pub struct Args {
     /// heat map).
     #[arg(long = "vary", value_name = "KEY=START:STOP:COUNT", required = true)]
     pub vary: Vec<String>,
-    /// CL's error measure against HDV.
-    /// One of peak-relative-difference, max-abs-difference, frequency-error.
+    /// CL's error measure against HDV: one of peak-relative-difference,
+    /// max-abs-difference, frequency-error; or hdv-linearization-error,
+    /// linear HDV's own error estimated by HDV at order 3 (it judges linear
+    /// HDV, not CL).
     #[arg(
         long,
         value_name = "METRIC",
