@@ -228,3 +228,107 @@ fn a_table_signal_matches_its_closed_form() {
         assert!((x[1] - y[1]).abs() < 1e-4 * peak, "{x:?} vs {y:?}");
     }
 }
+
+/// The percentages of `linearization error of order 1: X % of the peak over
+/// the history, Y % on the peak itself (...; peak P m ...)`.
+fn estimate_line(stderr: &str) -> (f64, f64, f64) {
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with("linearization error of order 1: "))
+        .unwrap_or_else(|| panic!("no estimate line in:\n{stderr}"));
+    let number_before = |marker: &str| -> f64 {
+        let end = line
+            .find(marker)
+            .unwrap_or_else(|| panic!("{marker} in {line}"));
+        let start = line[..end].rfind(' ').unwrap() + 1;
+        line[start..end].parse().unwrap()
+    };
+    (
+        number_before(" % of the peak over"),
+        number_before(" % on the peak"),
+        number_before(" m = "),
+    )
+}
+
+/// `--linearization-error` leaves the rows as they are and reports linear
+/// HDV's estimated error. The estimate is the effect of the cubic terms, so
+/// it must scale as `(peak/L)^2`: halving the motion (the response is
+/// linear in it to first order) divides it by about 4. Tolerance 15 %: the
+/// next order, `(peak/L)^4`, and the phase drift's own nonlinearity in time
+/// make the scaling inexact at 14 % of L.
+#[test]
+fn linearization_error_estimate() {
+    let d = dir("linearization");
+    let plain = lateral("hdv");
+    let half = plain.replace("amplitude = 10.0", "amplitude = 5.0");
+    std::fs::write(d.join("a.toml"), &plain).unwrap();
+    std::fs::write(d.join("half.toml"), &half).unwrap();
+    let without = kanegen(&["simulate", "a.toml", "-o", "plain.csv"], &d);
+    assert!(without.status.success());
+    let with = kanegen(
+        &[
+            "simulate",
+            "a.toml",
+            "-o",
+            "est.csv",
+            "--linearization-error",
+        ],
+        &d,
+    );
+    let stderr = String::from_utf8_lossy(&with.stderr);
+    assert!(with.status.success(), "{stderr}");
+    assert_eq!(
+        std::fs::read(d.join("plain.csv")).unwrap(),
+        std::fs::read(d.join("est.csv")).unwrap(),
+        "the rows do not depend on the flag"
+    );
+    let (history, peak_err, peak) = estimate_line(&stderr);
+    let h = kanegen(
+        &[
+            "simulate",
+            "half.toml",
+            "-o",
+            "half.csv",
+            "--linearization-error",
+        ],
+        &d,
+    );
+    let (history_half, _, peak_half) = estimate_line(&String::from_utf8_lossy(&h.stderr));
+    assert!(
+        history > 0.0 && peak_err >= 0.0 && history < 100.0,
+        "{stderr}"
+    );
+    let scaling = (history / history_half) / (peak / peak_half).powi(2);
+    assert!(
+        (0.85..=1.15).contains(&scaling),
+        "{history} % vs {history_half} % at peaks {peak} and {peak_half} m: {scaling}"
+    );
+}
+
+/// A model that is not accurate to order 3 (`cl`), or a scene already at
+/// order 3, is refused before anything runs, and no output file appears.
+#[test]
+fn linearization_error_refusals() {
+    let d = dir("linearization-refused");
+    std::fs::write(d.join("cl.toml"), lateral("cl")).unwrap();
+    std::fs::write(d.join("o3.toml"), format!("order = 3\n{}", lateral("hdv"))).unwrap();
+    for (scene, expected) in [
+        ("cl.toml", "needs model `cl` at order 3"),
+        ("o3.toml", "the scene asks for `order = 3`"),
+    ] {
+        let o = kanegen(
+            &["simulate", scene, "-o", "out.csv", "--linearization-error"],
+            &d,
+        );
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{stderr}");
+        assert!(
+            stderr.starts_with("error: ") && stderr.contains(expected),
+            "{stderr}"
+        );
+        assert!(
+            !d.join("out.csv").exists(),
+            "{scene}: no output before the refusal"
+        );
+    }
+}

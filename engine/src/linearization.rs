@@ -163,3 +163,39 @@ pub fn estimate(
         higher,
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::Work;
+
+    fn history(u2: &[f64]) -> History {
+        History {
+            model: "hdv".into(),
+            modes: vec![("u2".into(), 1)],
+            outputs: vec!["tip_u1".into(), "tip_u2".into()],
+            transverse: vec![1],
+            times: (0..u2.len()).map(|i| i as f64).collect(),
+            values: u2.iter().flat_map(|v| [0.0, *v]).collect(),
+            stop: None,
+            work: Work::default(),
+            method: "auto".into(),
+            methods: Vec::new(),
+        }
+    }
+
+    /// The measures on hand-made histories: the largest difference is 0.3
+    /// at a peak of 2.0 (15 %), the peaks 1.9 and 2.0 differ by 5 %.
+    #[test]
+    fn measures() {
+        let linear = history(&[0.0, 1.0, -1.9, 0.5]);
+        let higher = history(&[0.0, 1.2, -2.0, 0.2]);
+        let e = compare(&linear, &higher, 3, 10.0);
+        assert!((e.history - 0.15).abs() < 1e-15, "{e:?}");
+        assert!((e.peak - 0.05).abs() < 1e-15, "{e:?}");
+        assert!((e.peak_over_length - 0.2).abs() < 1e-15);
+        assert_eq!((e.order, e.until), (3, 3.0));
+        let same = compare(&higher, &higher, 3, 10.0);
+        assert_eq!((same.history, same.peak), (0.0, 0.0));
+    }
+}

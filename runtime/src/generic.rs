@@ -954,7 +954,8 @@ impl<M: MotionSource> GenericSystem<M> {
             }
             outputs.push(eval);
         }
-        let constant_motion = varying.is_empty() && !poly.as_ref().is_some_and(Poly::is_time_varying);
+        let constant_motion =
+            varying.is_empty() && !poly.as_ref().is_some_and(Poly::is_time_varying);
         let time_invariant = params.time_invariant || constant_motion;
         Ok(GenericSystem {
             constant_motion,

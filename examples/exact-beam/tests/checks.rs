@@ -1,7 +1,12 @@
 //! The exact beam's own checks: frequencies at rest, large-deflection
 //! statics against the elastica, mesh and time-step convergence, and
-//! agreement with kanegen's linear HDV at small amplitude.
+//! agreement with kanegen's linear HDV at small amplitude; and, at large
+//! amplitude, kanegen's order 3 and its linearization-error estimate
+//! against the beam (issue 15's goals).
 
+use std::path::Path;
+
+use kanegen_engine::{Scene, linearization};
 use kanegen_exact_beam::compare::{Request, compare};
 use kanegen_exact_beam::{Beam, Model, Motion, Response, Settings, simulate};
 
@@ -234,6 +239,66 @@ fn agrees_with_linear_hdv_at_small_amplitude() {
         let c = compare(&exact, &t, &u2).unwrap();
         println!("{motion:?}: {c:?}");
         assert!(c.err_max_rel < tol, "{motion:?}: {c:?}");
+    }
+}
+
+/// Where nonlinearity dominates (lateral translation `v2 = 10 (1 - cos t)`,
+/// the tip at 14 % of L, 10 s; 16 elements and step 5e-4, whose own error
+/// is about 1e-5 of the peak by the convergence checks above): issue 15's
+/// goals, measured against this beam, not against kanegen itself:
+/// - order 3's error is at most 10 % of linear HDV's (history and peak);
+/// - the a-posteriori estimate (`kanegen_engine::linearization::estimate`,
+///   order 3 beside order 1, no exact beam) is within a factor 2 of linear
+///   HDV's true error.
+///
+/// Linear HDV is off by a few percent here (`c (peak/L)^2` with `c` about
+/// 3 for the history), three orders above the reference's own error, so
+/// the ratios are the models', not the reference's.
+#[test]
+fn order_3_and_the_estimate_at_large_amplitude() {
+    let beam = Beam::seed();
+    let model = Model::new(beam, 16).unwrap();
+    let motion = Motion::Lateral {
+        amplitude: 10.0,
+        frequency: 1.0,
+    };
+    let t_end = 10.0;
+    let exact = simulate(&model, &motion, t_end, &Settings::new(5e-4, 0.02)).unwrap();
+    let request = |order| Request {
+        beam,
+        motion,
+        modes: 5,
+        order,
+        t_end,
+        output_every: 0.02,
+    };
+    let (t1, u1) = request(1).run().unwrap();
+    let (t3, u3) = request(3).run().unwrap();
+    let one = compare(&exact, &t1, &u1).unwrap();
+    let three = compare(&exact, &t3, &u3).unwrap();
+    println!("order 1: {one:?}\norder 3: {three:?}");
+    assert!(one.err_max_rel > 1e-2, "nonlinearity dominates: {one:?}");
+    assert!(
+        three.err_max_rel <= 0.1 * one.err_max_rel,
+        "{three:?} vs {one:?}"
+    );
+    assert!(
+        three.err_peak_rel <= 0.1 * one.err_peak_rel,
+        "{three:?} vs {one:?}"
+    );
+
+    let scene = Scene::parse(&request(1).scene_text(), "lateral A = 10", Path::new(".")).unwrap();
+    let (estimate, _) = linearization::estimate(&scene, None, &|_| {}).unwrap();
+    println!("estimate: {estimate}");
+    for (what, est, truth) in [
+        ("history", estimate.history, one.err_max_rel),
+        ("peak", estimate.peak, one.err_peak_rel),
+    ] {
+        let ratio = est / truth;
+        assert!(
+            (0.5..=2.0).contains(&ratio),
+            "{what}: estimate {est:.3e}, true error {truth:.3e}, ratio {ratio:.3}"
+        );
     }
 }
 

@@ -48,8 +48,8 @@
 
 use nalgebra::{DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
-use crate::linalg::{lu_factor, lu_solve};
 use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, first_guess, hermite};
+use crate::linalg::{lu_factor, lu_solve};
 use crate::system::FirstOrderSystem;
 
 const GAMMA: f64 = 0.25;

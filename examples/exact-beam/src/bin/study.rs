@@ -73,6 +73,8 @@ struct Row {
     order: usize,
     peak_over_l: f64,
     cmp: Comparison,
+    /// The model's `tip_u2` on the output grid.
+    u2: Vec<f64>,
 }
 
 fn cases(args: &Args) -> Vec<Case> {
@@ -227,6 +229,7 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
                     order: *order,
                     peak_over_l: cmp.peak_exact / beam.length,
                     cmp,
+                    u2,
                 })
             })
             .collect();
@@ -285,9 +288,56 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
     std::fs::write(args.out.join("fit.csv"), &fits)?;
     print!("{fits}");
 
+    // The a-posteriori estimate (`kanegen simulate --linearization-error`):
+    // order 3 against order 1, without the exact beam, against order 1's
+    // true error. For planar motion the transverse tip displacement is
+    // |tip_u2|, so these are `kanegen_engine::linearization::compare`'s
+    // measures.
+    if orders_done.contains(&1) && orders_done.contains(&3) {
+        let mut est = String::from(
+            "scene,amplitude,peak_over_L,err1_max_rel,est_max_rel,est_over_err_max,err1_peak_rel,est_peak_rel,est_over_err_peak,err3_max_rel,err3_over_err1_max,err3_peak_rel,err3_over_err1_peak\n",
+        );
+        for one in rows.iter().filter(|r| r.order == 1) {
+            let Some(three) = rows.iter().find(|r| {
+                r.order == 3
+                    && r.case.scene == one.case.scene
+                    && r.case.amplitude == one.case.amplitude
+            }) else {
+                continue;
+            };
+            let peak3 = three.cmp.peak_model;
+            let est_max = one
+                .u2
+                .iter()
+                .zip(&three.u2)
+                .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()))
+                / peak3;
+            let est_peak = (one.cmp.peak_model - peak3).abs() / peak3;
+            writeln!(
+                est,
+                "{},{},{:.6},{:.6e},{:.6e},{:.4},{:.6e},{:.6e},{:.4},{:.6e},{:.4},{:.6e},{:.4}",
+                one.case.scene,
+                one.case.amplitude,
+                one.peak_over_l,
+                one.cmp.err_max_rel,
+                est_max,
+                est_max / one.cmp.err_max_rel,
+                one.cmp.err_peak_rel,
+                est_peak,
+                est_peak / one.cmp.err_peak_rel,
+                three.cmp.err_max_rel,
+                three.cmp.err_max_rel / one.cmp.err_max_rel,
+                three.cmp.err_peak_rel,
+                three.cmp.err_peak_rel / one.cmp.err_peak_rel,
+            )?;
+        }
+        std::fs::write(args.out.join("estimate.csv"), &est)?;
+        print!("{est}");
+    }
+
     plot(&args.out.join("exact_vs_hdv.svg"), &rows, &orders_done)?;
     eprintln!(
-        "wrote {}/exact_vs_hdv.csv, fit.csv, exact_convergence.csv, exact_vs_hdv.svg in {:.0} s",
+        "wrote {}/exact_vs_hdv.csv, fit.csv, estimate.csv, exact_convergence.csv, exact_vs_hdv.svg in {:.0} s",
         args.out.display(),
         started.elapsed().as_secs_f64()
     );
