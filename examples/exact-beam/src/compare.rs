@@ -16,6 +16,9 @@ use crate::{Error, Response};
 /// What to ask kanegen for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Request {
+    /// kanegen's model: `hdv` or the path of a description with fields
+    /// `s`, `u2`, `u3` and the constants `L, rho, EA, EIzz, EIyy`.
+    pub model: &'static str,
     /// The beam.
     pub beam: Beam,
     /// The motion.
@@ -58,12 +61,13 @@ impl Request {
             format!("order = {}\n", self.order)
         };
         format!(
-            "model = \"hdv\"\n{order}\
+            "model = {:?}\n{order}\
              [beam]\nlength = {:?}\nmass_per_length = {:?}\nea = {:?}\nei_zz = {:?}\nei_yy = {:?}\n\
              [modes]\naxial = {m}\nu2 = {m}\nu3 = 0\n\
              [motion]\n{motion}\
              [solve]\nt_end = {:?}\nmethod = \"auto\"\nrtol = 1e-10\natol = 1e-12\noutput_every = {:?}\n\
              outputs = [\"tip_u1\", \"tip_u2\"]\n",
+            self.model,
             b.length,
             b.rho,
             b.ea,

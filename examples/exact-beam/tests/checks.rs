@@ -228,6 +228,7 @@ fn agrees_with_linear_hdv_at_small_amplitude() {
     ] {
         let exact = simulate(&model, &motion, t_end, &Settings::new(5e-4, 0.02)).unwrap();
         let req = Request {
+            model: "hdv",
             beam,
             motion,
             modes: 5,
@@ -265,6 +266,7 @@ fn order_3_and_the_estimate_at_large_amplitude() {
     let t_end = 10.0;
     let exact = simulate(&model, &motion, t_end, &Settings::new(5e-4, 0.02)).unwrap();
     let request = |order| Request {
+        model: "hdv",
         beam,
         motion,
         modes: 5,
@@ -272,11 +274,18 @@ fn order_3_and_the_estimate_at_large_amplitude() {
         t_end,
         output_every: 0.02,
     };
-    let (t1, u1) = request(1).run().unwrap();
-    let (t3, u3) = request(3).run().unwrap();
-    let one = compare(&exact, &t1, &u1).unwrap();
-    let three = compare(&exact, &t3, &u3).unwrap();
-    println!("order 1: {one:?}\norder 3: {three:?}");
+    // One order-1 run and one order-3 run, both through the engine's
+    // estimate (the path of `kanegen simulate --linearization-error`).
+    let scene = Scene::parse(&request(1).scene_text(), "lateral A = 10", Path::new(".")).unwrap();
+    let linear = kanegen_engine::run(&scene, &|_| {}).unwrap();
+    let (estimate, higher) = linearization::estimate(&scene, Some(&linear), &|_| {}).unwrap();
+    let against_exact = |h: &kanegen_engine::History| {
+        assert!(h.stop.is_none(), "{:?}", h.stop);
+        compare(&exact, &h.times, &h.column("tip_u2").unwrap()).unwrap()
+    };
+    let one = against_exact(&linear);
+    let three = against_exact(&higher);
+    println!("order 1: {one:?}\norder 3: {three:?}\nestimate: {estimate}");
     assert!(one.err_max_rel > 1e-2, "nonlinearity dominates: {one:?}");
     assert!(
         three.err_max_rel <= 0.1 * one.err_max_rel,
@@ -286,10 +295,6 @@ fn order_3_and_the_estimate_at_large_amplitude() {
         three.err_peak_rel <= 0.1 * one.err_peak_rel,
         "{three:?} vs {one:?}"
     );
-
-    let scene = Scene::parse(&request(1).scene_text(), "lateral A = 10", Path::new(".")).unwrap();
-    let (estimate, _) = linearization::estimate(&scene, None, &|_| {}).unwrap();
-    println!("estimate: {estimate}");
     for (what, est, truth) in [
         ("history", estimate.history, one.err_max_rel),
         ("peak", estimate.peak, one.err_peak_rel),

@@ -35,6 +35,10 @@ struct Args {
     /// Time step of the exact beam, s (chosen by the step-convergence check).
     #[arg(long, default_value_t = 2.5e-4)]
     step: f64,
+    /// kanegen's model: `hdv`, or a description file with the same fields
+    /// and constants (to try what a model variant changes).
+    #[arg(long, default_value = "hdv")]
+    model: String,
     /// Modes per field of kanegen's model (axial and u2).
     #[arg(long, default_value_t = 5)]
     modes: usize,
@@ -208,6 +212,8 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
     }
     std::fs::write(args.out.join("exact_convergence.csv"), conv)?;
 
+    // Requests are plain values shared by the worker threads.
+    let model: &'static str = Box::leak(args.model.clone().into_boxed_str());
     let mut rows: Vec<Row> = Vec::new();
     let mut orders_done = Vec::new();
     for order in &args.orders {
@@ -215,6 +221,7 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
             .par_iter()
             .map(|ex| {
                 let req = Request {
+                    model,
                     beam,
                     motion: ex.case.motion,
                     modes: args.modes,
