@@ -122,6 +122,105 @@ pub struct Model {
     /// (they must be exact to degree `K + 1` in the deformation). `None`
     /// means 1, the linearized equations.
     pub accuracy: Option<Accuracy>,
+    /// Rigid bodies fixed in the frame (`rigid hub in A { ... }`).
+    pub rigid_bodies: Vec<RigidBody>,
+    /// Applied torques on rigid bodies (`torque T about a3 on hub;`).
+    pub torques: Vec<Torque>,
+}
+
+/// `free w3 angle theta3;` (or `free v1 position x1;`) inside the frame: the
+/// component is a generalized speed of the system, not a prescribed signal,
+/// and the named angle (position) its generalized coordinate.
+#[derive(Clone, Debug)]
+pub struct FreeDecl {
+    /// The component signal made free (`w3`).
+    pub speed: Name,
+    /// `angle` or `position`, as written.
+    pub keyword: Name,
+    /// The generalized coordinate's name (`theta3`).
+    pub coordinate: Name,
+    /// The whole item.
+    pub span: Span,
+}
+
+/// ```text
+/// rigid hub in A {
+///     inertia J about a3;                       // a principal moment, or
+///     inertia = (I11, I22, I33, I12, I23, I31);  // the whole dyadic (3 or 6)
+///     mass m_hub at c * a1;                     // optional, centre of mass
+/// }
+/// ```
+#[derive(Clone, Debug)]
+pub struct RigidBody {
+    /// Body name.
+    pub name: Name,
+    /// The frame it is fixed in.
+    pub frame: Name,
+    /// Inertia items (about its mass centre, in the frame's basis).
+    pub inertia: Vec<Inertia>,
+    /// Mass and centre of mass (relative to the base point O), if given.
+    pub mass: Option<RigidMass>,
+    /// The `rigid` keyword.
+    pub span: Span,
+}
+
+/// An inertia item of a [`RigidBody`].
+#[derive(Clone, Debug)]
+pub enum Inertia {
+    /// `inertia J about a3;`: the moment about a basis axis.
+    About {
+        /// The moment (an expression of constants).
+        moment: Expr,
+        /// The basis vector.
+        axis: Name,
+        /// The whole item.
+        span: Span,
+    },
+    /// `inertia = (I11, I22, I33[, I12, I23, I31]);`
+    Dyadic {
+        /// The components.
+        components: Vec<Expr>,
+        /// The whole item.
+        span: Span,
+    },
+}
+
+/// `mass m at c;` of a rigid body (`at` optional: the base point O).
+#[derive(Clone, Debug)]
+pub struct RigidMass {
+    /// The mass (an expression of constants).
+    pub mass: Expr,
+    /// The centre of mass, a vector of constants and basis vectors.
+    pub at: Option<Expr>,
+    /// The whole item.
+    pub span: Span,
+}
+
+/// `torque T about a3 on hub;`: an input torque `T(t) a3` on a rigid body.
+#[derive(Clone, Debug)]
+pub struct Torque {
+    /// The input signal's name.
+    pub input: Name,
+    /// The basis vector it acts about.
+    pub axis: Name,
+    /// The rigid body it acts on.
+    pub body: Name,
+    /// The whole item.
+    pub span: Span,
+}
+
+/// `force F at L along a2;` inside the body: an input force `F(t) a2` at the
+/// body point `x = L` (a follower force, fixed in the frame's directions).
+#[derive(Clone, Debug)]
+pub struct Force {
+    /// The input signal's name.
+    pub input: Name,
+    /// Where along the body (an expression of constants).
+    pub at: Expr,
+    /// The basis vector it acts along.
+    pub axis: Name,
+    /// The whole item.
+    pub span: Span,
 }
 
 /// `accurate_to order 3;` (see [`Model::accuracy`]).
@@ -166,6 +265,8 @@ pub struct Frame {
     pub base_velocity: Name,
     /// Its components' signal names.
     pub v_components: [Name; 3],
+    /// Components declared free (`free w3 angle theta3;`).
+    pub free: Vec<FreeDecl>,
 }
 
 /// ```text
@@ -218,6 +319,8 @@ pub struct Body {
     pub point_masses: Vec<PointMass>,
     /// Hand-stated partial velocities or acceleration.
     pub hand_stated: Vec<HandStated>,
+    /// Applied input forces at points of the body.
+    pub forces: Vec<Force>,
 }
 
 /// `field u2 = bending(mu2);`

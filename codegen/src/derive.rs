@@ -66,6 +66,21 @@ pub struct Names {
     pub fields: Vec<FieldMeta>,
     /// Name of the displacement vector.
     pub displacement: String,
+    /// The free rigid speeds, in declaration order (see
+    /// [`kanegen_runtime::ir::FreeSpeed`]).
+    pub free: Vec<FreeMeta>,
+    /// The applied loads' input signals (indices into `signals`, after the
+    /// frame's six): torques, then forces, each in declaration order.
+    pub inputs: Vec<u8>,
+}
+
+/// A free rigid speed.
+#[derive(Clone, Debug)]
+pub struct FreeMeta {
+    /// The speed's signal (index into [`Names::signals`]).
+    pub signal: u8,
+    /// Its generalized coordinate's name (`theta3`).
+    pub angle: String,
 }
 
 /// A field that carries coordinates.
@@ -87,6 +102,9 @@ pub struct FieldMeta {
 pub enum Site {
     /// Over the body's domain.
     Body,
+    /// A rigid body's term: no spatial dependence, no modes (a kernel that
+    /// is its weight of constants).
+    Rigid,
     /// At a point mass located at the given expression of constants.
     Point(Expr),
 }
@@ -147,6 +165,11 @@ pub struct Kinematics {
     pub dissipation: Expr,
     /// Per field, the parts of its Kane equation.
     pub equations: Vec<Vec<Contribution>>,
+    /// Per free speed ([`Names::free`]), the beam point's partial velocity
+    /// `d vP / d w` (to degree `order`).
+    pub free_partial_velocities: Vec<Vector>,
+    /// Per free speed, the parts of its Kane equation (one row).
+    pub free_equations: Vec<Vec<Contribution>>,
     /// Hand-stated items and how they compare.
     pub hand: Vec<HandComparison>,
 }
@@ -585,6 +608,31 @@ fn derive_at(model: &ast::Model, order: u8) -> Result<Kinematics, Vec<DeriveErro
         names.basis.push(f.basis[k].text.clone());
         env.insert(f.basis[k].text.clone(), Value::Vector(Vector::basis(k)));
     }
+    // Inputs of the applied loads: signals after the frame's six.
+    for name in model
+        .torques
+        .iter()
+        .map(|t| &t.input)
+        .chain(model.body.forces.iter().map(|f| &f.input))
+    {
+        names.inputs.push(names.signals.len() as u8);
+        names.signals.push(name.text.clone());
+    }
+    for fr in &f.free {
+        match names.signals[..6].iter().position(|s| *s == fr.speed.text) {
+            Some(k) => names.free.push(FreeMeta {
+                signal: k as u8,
+                angle: fr.coordinate.text.clone(),
+            }),
+            None => errors.push(DeriveError {
+                message: format!(
+                    "`{}` is not a component of the frame's velocities",
+                    fr.speed.text
+                ),
+                span: fr.speed.span,
+            }),
+        }
+    }
     env.insert(f.angular_velocity.text.clone(), Value::Vector(w.clone()));
     env.insert(f.base_velocity.text.clone(), Value::Vector(v.clone()));
     env.insert(
@@ -750,6 +798,21 @@ fn derive_at(model: &ast::Model, order: u8) -> Result<Kinematics, Vec<DeriveErro
         });
     }
 
+    // Applied forces on the body: (input signal, position, direction).
+    let mut forces = Vec::new();
+    for (n, fo) in model.body.forces.iter().enumerate() {
+        let signal = names.inputs[model.torques.len() + n];
+        let at = try_or_push!(lw.scalar(&fo.at), Expr::zero(), fo.at.span());
+        match basis_index(&names, &fo.axis) {
+            Ok(c) => forces.push((signal, at, c)),
+            Err(e) => errors.push(e),
+        }
+    }
+    let load = |pv: &Vector, signal: u8, c: usize| -> Expr {
+        // Kane's active force `F . dvP/du` on the left-hand side.
+        pv.0[c].mul(&Expr::atom(Atom::Signal { k: signal, d: 0 })).neg()
+    };
+
     let mut equations = Vec::with_capacity(nf);
     for f in 0..nf {
         let vr = &partial_velocities[f];
@@ -780,7 +843,60 @@ fn derive_at(model: &ast::Model, order: u8) -> Result<Kinematics, Vec<DeriveErro
                 integrand: dissipation.d_coord(f as u16, 1).truncate(k),
             });
         }
+        for (signal, at, c) in &forces {
+            parts.push(Contribution {
+                site: Site::Point(at.clone()),
+                source: "applied load",
+                integrand: load(vr, *signal, *c).truncate(k),
+            });
+        }
         equations.push(parts);
+    }
+
+    // The free speeds' equations: Kane's with the partial velocities by the
+    // speed. The strain energy and the dissipation do not depend on it.
+    let rigid = lower_rigid_bodies(&lw, model, &names, &mut errors);
+    let mut free_partial_velocities = Vec::new();
+    let mut free_equations = Vec::new();
+    for fm in &names.free {
+        let pv = velocity.d_signal(fm.signal, 0).truncate(k);
+        let inertia = pv.dot(&acceleration).truncate(k);
+        let mut parts = vec![Contribution {
+            site: Site::Body,
+            source: "inertia",
+            integrand: density.mul(&inertia).truncate(k),
+        }];
+        for (m, at) in &point_masses {
+            parts.push(Contribution {
+                site: Site::Point(at.clone()),
+                source: "point inertia",
+                integrand: m.mul(&inertia).truncate(k),
+            });
+        }
+        for (signal, at, c) in &forces {
+            parts.push(Contribution {
+                site: Site::Point(at.clone()),
+                source: "applied load",
+                integrand: load(&pv, *signal, *c).truncate(k),
+            });
+        }
+        for rb in &rigid {
+            parts.push(Contribution {
+                site: Site::Rigid,
+                source: "rigid inertia",
+                integrand: rb.generalized_inertia(&w, &v, fm.signal),
+            });
+            for (signal, c) in &rb.torques {
+                let pw = w.d_signal(fm.signal, 0);
+                parts.push(Contribution {
+                    site: Site::Rigid,
+                    source: "applied load",
+                    integrand: load(&pw, *signal, *c),
+                });
+            }
+        }
+        free_partial_velocities.push(pv);
+        free_equations.push(parts);
     }
 
     if crate::sym::take_overflow() {
@@ -801,6 +917,132 @@ fn derive_at(model: &ast::Model, order: u8) -> Result<Kinematics, Vec<DeriveErro
         strain_energy,
         dissipation,
         equations,
+        free_partial_velocities,
+        free_equations,
         hand,
     })
+}
+
+/// The basis index of an axis name.
+fn basis_index(names: &Names, axis: &ast::Name) -> Result<usize, DeriveError> {
+    names
+        .basis
+        .iter()
+        .position(|b| *b == axis.text)
+        .ok_or_else(|| DeriveError {
+            message: format!("`{}` is not a basis vector of the frame", axis.text),
+            span: axis.span,
+        })
+}
+
+/// A rigid body fixed in the frame, lowered.
+struct Rigid {
+    /// Inertia dyadic about the mass centre, in the frame's basis.
+    inertia: [[Expr; 3]; 3],
+    /// Mass.
+    mass: Expr,
+    /// Mass centre relative to O.
+    centre: Vector,
+    /// Torques on it: (input signal, axis).
+    torques: Vec<(u8, usize)>,
+}
+
+impl Rigid {
+    /// `I . a`.
+    fn apply(&self, a: &Vector) -> Vector {
+        let mut out = Vector::zero();
+        for r in 0..3 {
+            let mut e = Expr::zero();
+            for c in 0..3 {
+                e = e.add(&self.inertia[r][c].mul(&a.0[c]));
+            }
+            out.0[r] = e;
+        }
+        out
+    }
+
+    /// The left-hand side of Kane's equation for the speed `signal` (minus
+    /// the generalized inertia force `F*`): `(d omega / d u) . (I . alpha +
+    /// omega x I . omega) + m (d vC / d u) . aC`, with `omega = w` (the body
+    /// is fixed in the frame), `alpha = dA(w)/dt` and `vC = vO + w x c`.
+    fn generalized_inertia(&self, w: &Vector, v: &Vector, signal: u8) -> Expr {
+        let alpha = w.d_time_a();
+        let moment = self.apply(&alpha).add(&w.cross(&self.apply(w)));
+        let rot = w.d_signal(signal, 0).dot(&moment);
+        let vc = v.add(&w.cross(&self.centre));
+        let ac = vc.d_time_n(w);
+        let tr = vc.d_signal(signal, 0).dot(&ac).mul(&self.mass);
+        rot.add(&tr)
+    }
+}
+
+/// Lower the rigid bodies (inertia, mass, centre, torques).
+fn lower_rigid_bodies(
+    lw: &Lowerer<'_>,
+    model: &ast::Model,
+    names: &Names,
+    errors: &mut Vec<DeriveError>,
+) -> Vec<Rigid> {
+    let mut out = Vec::new();
+    for rb in &model.rigid_bodies {
+        let mut inertia: [[Expr; 3]; 3] = Default::default();
+        for item in &rb.inertia {
+            match item {
+                ast::Inertia::About { moment, axis, .. } => {
+                    match (lw.scalar(moment), basis_index(names, axis)) {
+                        (Ok(j), Ok(c)) => inertia[c][c] = inertia[c][c].add(&j),
+                        (Err(e), _) | (_, Err(e)) => errors.push(e),
+                    }
+                }
+                ast::Inertia::Dyadic { components, .. } => {
+                    let pos = [(0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (2, 0)];
+                    for (e, (r, c)) in components.iter().zip(pos) {
+                        match lw.scalar(e) {
+                            Ok(x) => {
+                                inertia[r][c] = inertia[r][c].add(&x);
+                                if r != c {
+                                    inertia[c][r] = inertia[c][r].add(&x);
+                                }
+                            }
+                            Err(e) => errors.push(e),
+                        }
+                    }
+                }
+            }
+        }
+        let (mass, centre) = match &rb.mass {
+            Some(m) => {
+                let mass = lw.scalar(&m.mass).unwrap_or_else(|e| {
+                    errors.push(e);
+                    Expr::zero()
+                });
+                let centre = match &m.at {
+                    Some(c) => lw.vector(c).unwrap_or_else(|e| {
+                        errors.push(e);
+                        Vector::zero()
+                    }),
+                    None => Vector::zero(),
+                };
+                (mass, centre)
+            }
+            None => (Expr::zero(), Vector::zero()),
+        };
+        let mut torques = Vec::new();
+        for (n, t) in model.torques.iter().enumerate() {
+            if t.body != rb.name {
+                continue;
+            }
+            match basis_index(names, &t.axis) {
+                Ok(c) => torques.push((names.inputs[n], c)),
+                Err(e) => errors.push(e),
+            }
+        }
+        out.push(Rigid {
+            inertia,
+            mass,
+            centre,
+            torques,
+        });
+    }
+    out
 }

@@ -42,6 +42,15 @@ use std::collections::{BTreeMap, BTreeSet};
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum EmitError {
+    /// The model has free rigid speeds, which the emitted kernels do not
+    /// handle yet.
+    #[error("model `{model}`: free speeds are not supported by emit (free: {speeds})")]
+    FreeSpeeds {
+        /// Model name.
+        model: String,
+        /// The free speeds' names.
+        speeds: String,
+    },
     /// A term multiplying accelerations has a motion-dependent factor.
     #[error("model `{model}`: {term}: a mass term must have a constant motion factor")]
     NonConstantMass {
@@ -1413,6 +1422,12 @@ fn svector(r: usize) -> TokenStream {
 /// # Errors
 /// See [`EmitError`].
 pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<EmittedKernel, EmitError> {
+    if !spec.system.free_speeds.is_empty() {
+        return Err(EmitError::FreeSpeeds {
+            model: spec.system.model.clone(),
+            speeds: kanegen_runtime::ir::free_speed_names(&spec.system).join(", "),
+        });
+    }
     let plan = Plan::new(spec, opts)?;
     let ty = ident(&plan.type_name, "the kernel's type name")?;
     for p in &plan.params {

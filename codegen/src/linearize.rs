@@ -17,7 +17,7 @@
 use crate::derive::{Kinematics, Names, Site};
 use crate::sym::{Atom, Expr, Idx, Monomial, Q};
 use kanegen_runtime::ir::{
-    CoordRef, DerivedSystem, Domain, EquationFamily, FieldInfo, Index, Integrand, Kernel,
+    CoordRef, DerivedSystem, Domain, EquationFamily, FieldInfo, FreeSpeed, Index, Integrand, Kernel,
     ModeFactor, MotionMonomial, MotionPoly, Output, OutputTerm, SignalRef, Term, TermKind,
     WeightMonomial, WeightPoly,
 };
@@ -357,12 +357,34 @@ type GroupKey = (
     Vec<Integrand>,
 );
 
-/// Collect one field's Kane integrands into terms.
-fn collect_terms(k: &Kinematics, f: usize, upper_w: &WeightPoly) -> Result<Vec<Term>, String> {
+/// Collect one equation's Kane integrands (a field's, or a free speed's)
+/// into terms.
+fn collect_terms(
+    k: &Kinematics,
+    parts: &[crate::derive::Contribution],
+    upper_w: &WeightPoly,
+) -> Result<Vec<Term>, String> {
     // Step 1: group monomials by everything but the weight; sum the weights.
     let mut groups: BTreeMap<GroupKey, Vec<WeightMonomial>> = BTreeMap::new();
-    for c in &k.equations[f] {
+    for c in parts {
         let (domain, integrand) = match &c.site {
+            Site::Rigid => {
+                if c.integrand.terms().iter().any(|m| {
+                    m.atoms
+                        .iter()
+                        .any(|(a, _)| !matches!(a, Atom::Const(_) | Atom::Signal { .. }))
+                }) {
+                    return Err(
+                        "a rigid body's term depends on the spatial variable or a field".into(),
+                    );
+                }
+                (
+                    Domain::Point {
+                        at: WeightPoly::default(),
+                    },
+                    c.integrand.clone(),
+                )
+            }
             Site::Body => (
                 Domain::Integral,
                 reduce_double_integrals(&c.integrand, &k.upper),
@@ -608,7 +630,13 @@ fn linearize_at(k: &Kinematics) -> Result<DerivedSystem, String> {
     for (f, meta) in k.names.fields.iter().enumerate() {
         equations.push(EquationFamily {
             field: meta.name.clone(),
-            terms: collect_terms(k, f, &upper)?,
+            terms: collect_terms(k, &k.equations[f], &upper)?,
+        });
+    }
+    for (n, fm) in k.names.free.iter().enumerate() {
+        equations.push(EquationFamily {
+            field: k.names.signals[usize::from(fm.signal)].clone(),
+            terms: collect_terms(k, &k.free_equations[n], &upper)?,
         });
     }
     let outputs = outputs(k)?;
@@ -639,5 +667,15 @@ fn linearize_at(k: &Kinematics) -> Result<DerivedSystem, String> {
         equations,
         outputs,
         order: k.order,
+        free_speeds: k
+            .names
+            .free
+            .iter()
+            .map(|f| FreeSpeed {
+                signal: f.signal,
+                angle: f.angle.clone(),
+            })
+            .collect(),
+        inputs: k.names.inputs.clone(),
     })
 }

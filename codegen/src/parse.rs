@@ -14,9 +14,15 @@
 //!              | "frame" NAME "{" frame_item* "}"
 //!              | "body" NAME "on" NAME "in" expr ".." expr "{" body_item* "}"
 //!              | "accurate_to" "order" INTEGER ";"
+//!              | "rigid" NAME "in" NAME "{" rigid_item* "}"
+//!              | "torque" NAME "about" NAME "on" NAME ";"
 //! frame_item  := "basis" NAME "," NAME "," NAME ";"
 //!              | "angular_velocity" NAME "=" "(" NAME "," NAME "," NAME ")" ";"
 //!              | "base_velocity" NAME "=" "(" NAME "," NAME "," NAME ")" ";"
+//!              | "free" NAME ("angle" | "position") NAME ";"
+//! rigid_item  := "inertia" expr "about" NAME ";"
+//!              | "inertia" "=" "(" expr ("," expr)* ")" ";"    (3 or 6)
+//!              | "mass" expr ("at" expr)? ";"
 //! body_item   := "density" "="? expr ";"
 //!              | "field" NAME "=" FAMILY "(" (NAME | INTEGER) ")" ";"
 //!              | "let" NAME "=" expr ";"
@@ -28,6 +34,7 @@
 //!              | "point_mass" expr "at" expr ";"
 //!              | ("check" | "use") "partial_velocity" "(" NAME ")" "=" expr ";"
 //!              | ("check" | "use") "acceleration" "=" expr ";"
+//!              | "force" NAME "at" expr "along" NAME ";"
 //! expr        := sum
 //! sum         := product (("+" | "-") product)*
 //! product     := unary (("*" | "/") unary)*
@@ -55,8 +62,8 @@ use syn::parse::{Parse, ParseStream, Parser};
 use syn::{Ident, Token};
 
 use crate::ast::{
-    BinOp, Body, Expr, FieldDecl, Frame, HandMode, HandStated, HandTarget, Let, ModeCount, Model,
-    Name, PointMass, Velocity,
+    BinOp, Body, Expr, FieldDecl, Force, Frame, FreeDecl, HandMode, HandStated, HandTarget,
+    Inertia, Let, ModeCount, Model, Name, PointMass, RigidBody, RigidMass, Torque, Velocity,
 };
 use crate::diagnostic::{Diagnostic, Diagnostics, SourceSpan};
 
@@ -85,6 +92,15 @@ mod kw {
     syn::custom_keyword!(acceleration);
     syn::custom_keyword!(accurate_to);
     syn::custom_keyword!(order);
+    syn::custom_keyword!(free);
+    syn::custom_keyword!(angle);
+    syn::custom_keyword!(rigid);
+    syn::custom_keyword!(inertia);
+    syn::custom_keyword!(about);
+    syn::custom_keyword!(mass);
+    syn::custom_keyword!(torque);
+    syn::custom_keyword!(force);
+    syn::custom_keyword!(along);
 }
 
 /// Deepest nesting of parentheses, calls and unary minus the parser follows.
@@ -94,8 +110,17 @@ const MAX_DELIMITER_DEPTH: usize = 100;
 /// Deepest expression tree accepted (keeps later recursive phases safe).
 const MAX_TREE_DEPTH: usize = 400;
 
-const TOP_KEYWORDS: &[&str] = &["model", "constants", "frame", "body", "accurate_to"];
-const FRAME_KEYWORDS: &[&str] = &["basis", "angular_velocity", "base_velocity"];
+const TOP_KEYWORDS: &[&str] = &[
+    "model",
+    "constants",
+    "frame",
+    "body",
+    "accurate_to",
+    "rigid",
+    "torque",
+];
+const FRAME_KEYWORDS: &[&str] = &["basis", "angular_velocity", "base_velocity", "free"];
+const RIGID_KEYWORDS: &[&str] = &["inertia", "mass"];
 const BODY_KEYWORDS: &[&str] = &[
     "density",
     "field",
@@ -108,6 +133,7 @@ const BODY_KEYWORDS: &[&str] = &[
     "point_mass",
     "check",
     "use",
+    "force",
 ];
 
 /// Separates headline, label and help inside a `syn::Error` message.
@@ -493,6 +519,10 @@ fn parse_raw(input: ParseStream) -> syn::Result<Raw> {
         match &mut item {
             TopItem::Frame(f) => errors.append(&mut f.errors),
             TopItem::Body(b) => errors.append(&mut b.errors),
+            TopItem::Rigid(r, errs) => {
+                let _ = r;
+                errors.append(errs);
+            }
             _ => {}
         }
         items_out.push(item);
@@ -519,6 +549,9 @@ enum TopItem {
     Accuracy(u8, Span),
     Frame(RawFrame),
     Body(RawBody),
+    /// A rigid body and the errors recovered inside it.
+    Rigid(RigidBody, Vec<syn::Error>),
+    Torque(Torque),
 }
 
 impl TopItem {
@@ -528,6 +561,8 @@ impl TopItem {
             TopItem::Constants(_, kw) | TopItem::Accuracy(_, kw) => *kw,
             TopItem::Frame(f) => f.kw,
             TopItem::Body(b) => b.kw,
+            TopItem::Rigid(r, _) => r.span,
+            TopItem::Torque(t) => t.span,
         }
     }
 }
@@ -572,6 +607,22 @@ impl Parse for TopItem {
             Ok(TopItem::Frame(input.parse()?))
         } else if input.peek(kw::body) {
             Ok(TopItem::Body(input.parse()?))
+        } else if input.peek(kw::rigid) {
+            parse_rigid(input)
+        } else if input.peek(kw::torque) {
+            let kw: kw::torque = input.parse()?;
+            let input_name = parse_name(input, "an input name after `torque`")?;
+            expect_word(input, kw::about, "about", "the torque's input", "torque T about a3 on hub;")?;
+            let axis = parse_name(input, "a basis vector after `about`")?;
+            expect_word(input, kw::on, "on", "the torque's axis", "torque T about a3 on hub;")?;
+            let body = parse_name(input, "a rigid body after `on`")?;
+            let semi = expect_semi(input, "the torque", body.span)?;
+            Ok(TopItem::Torque(Torque {
+                input: input_name,
+                axis,
+                body,
+                span: join(kw.span, semi.span),
+            }))
         } else {
             Err(err_help(
                 input.span(),
@@ -638,6 +689,7 @@ enum FrameItem {
     Basis(Vec<Name>, Span),
     Angular(Name, [Name; 3], Span),
     Base(Name, [Name; 3], Span),
+    Free(FreeDecl),
 }
 
 impl Parse for RawFrame {
@@ -727,6 +779,33 @@ impl Parse for FrameItem {
             let comps = parse_triple(input, "component signal")?;
             expect_semi(input, "the base velocity", comps[2].span)?;
             Ok(FrameItem::Base(name, comps, kw.span))
+        } else if input.peek(kw::free) {
+            let kw: kw::free = input.parse()?;
+            let speed = parse_name(input, "a velocity component after `free`")?;
+            let keyword = if input.peek(kw::angle) || input.peek(kw::position) {
+                parse_name(input, "`angle` or `position`")?
+            } else {
+                return Err(err_help(
+                    input.span(),
+                    format!("expected `angle` or `position` after `free {}`", speed.text),
+                    format!("found {}", found(input)),
+                    format!(
+                        "name the generalized coordinate, e.g. `free {} angle theta3;`",
+                        speed.text
+                    ),
+                ));
+            };
+            let coordinate = parse_name(
+                input,
+                &format!("a coordinate name after `{}`", keyword.text),
+            )?;
+            let semi = expect_semi(input, "the free speed", coordinate.span)?;
+            Ok(FrameItem::Free(FreeDecl {
+                speed,
+                keyword,
+                coordinate,
+                span: join(kw.span, semi.span),
+            }))
         } else {
             Err(err_help(
                 input.span(),
@@ -759,6 +838,7 @@ enum BodyItem {
     Dissipation(Expr, Span),
     PointMass(PointMass),
     Hand(HandStated),
+    Force(Force),
 }
 
 impl Parse for RawBody {
@@ -944,6 +1024,20 @@ impl Parse for BodyItem {
             Ok(BodyItem::PointMass(PointMass {
                 mass,
                 at,
+                span: join(kw.span, semi.span),
+            }))
+        } else if input.peek(kw::force) {
+            let kw: kw::force = input.parse()?;
+            let input_name = parse_name(input, "an input name after `force`")?;
+            expect_word(input, kw::at, "at", "the force's input", "force F at L along a2;")?;
+            let at = parse_expr(input)?;
+            expect_word(input, kw::along, "along", "the force's point", "force F at L along a2;")?;
+            let axis = parse_name(input, "a basis vector after `along`")?;
+            let semi = expect_semi(input, "the force", axis.span)?;
+            Ok(BodyItem::Force(Force {
+                input: input_name,
+                at,
+                axis,
                 span: join(kw.span, semi.span),
             }))
         } else if input.peek(kw::check) || input.peek(Token![use]) {
@@ -1400,6 +1494,8 @@ fn assemble(
     let mut frame: Option<(Frame, Span)> = None;
     let mut body: Option<(Body, Span)> = None;
     let mut accuracy: Option<crate::ast::Accuracy> = None;
+    let mut rigid_bodies: Vec<RigidBody> = Vec::new();
+    let mut torques = Vec::new();
     let tried = |k: &str| attempted.iter().any(|a| a == k);
     let items_empty = items.is_empty();
     let mut frame_seen = false;
@@ -1445,6 +1541,18 @@ fn assemble(
                     frame = Some((f, kw));
                 }
             }
+            TopItem::Rigid(r, _) => {
+                if let Some(first) = rigid_bodies.iter().find(|b| b.name == r.name) {
+                    diags.push(
+                        Diagnostic::new(format!("duplicate rigid body `{}`", r.name.text), r.name.span)
+                            .with_label("a rigid body of this name is already given")
+                            .with_help(format!("first given on line {}", line_of(first.span))),
+                    );
+                } else {
+                    rigid_bodies.push(r);
+                }
+            }
+            TopItem::Torque(t) => torques.push(t),
             TopItem::Body(raw) => {
                 let kw = raw.kw;
                 let b = assemble_body(raw, diags);
@@ -1498,6 +1606,8 @@ fn assemble(
         constants,
         body: body?.0,
         accuracy,
+        rigid_bodies,
+        torques,
     })
 }
 
@@ -1512,6 +1622,7 @@ fn assemble_frame(raw: RawFrame, diags: &mut Diagnostics) -> Option<Frame> {
     let mut basis: Option<([Name; 3], Span)> = None;
     let mut angular: Option<(Name, [Name; 3], Span)> = None;
     let mut base: Option<(Name, [Name; 3], Span)> = None;
+    let mut free = Vec::new();
     let mut basis_failed = false;
     for item in raw.items {
         match item {
@@ -1543,6 +1654,7 @@ fn assemble_frame(raw: RawFrame, diags: &mut Diagnostics) -> Option<Frame> {
                     angular = Some((name, comps, span));
                 }
             }
+            FrameItem::Free(f) => free.push(f),
             FrameItem::Base(name, comps, span) => {
                 if let Some((_, _, first)) = &base {
                     dup(diags, span, "base_velocity", *first);
@@ -1597,6 +1709,7 @@ fn assemble_frame(raw: RawFrame, diags: &mut Diagnostics) -> Option<Frame> {
         w_components,
         base_velocity: v,
         v_components,
+        free,
     })
 }
 
@@ -1616,6 +1729,7 @@ fn assemble_body(raw: RawBody, diags: &mut Diagnostics) -> Body {
         dissipation: None,
         point_masses: Vec::new(),
         hand_stated: Vec::new(),
+        forces: Vec::new(),
     };
     let mut density_kw = None;
     let mut displacement_kw = None;
@@ -1677,7 +1791,171 @@ fn assemble_body(raw: RawBody, diags: &mut Diagnostics) -> Body {
             }
             BodyItem::PointMass(p) => body.point_masses.push(p),
             BodyItem::Hand(h) => body.hand_stated.push(h),
+            BodyItem::Force(f) => body.forces.push(f),
         }
     }
     body
+}
+
+/// Expects the keyword `word` (peeked with `peek`), in an item written like
+/// `example`.
+fn expect_word<T: syn::parse::Peek>(
+    input: ParseStream,
+    peek: T,
+    word: &str,
+    after: &str,
+    example: &str,
+) -> syn::Result<()> {
+    if input.peek(peek) {
+        let _: Ident = input.parse()?;
+        return Ok(());
+    }
+    Err(err_help(
+        input.span(),
+        format!("expected `{word}` after {after}"),
+        format!("found {}", found(input)),
+        format!("write e.g. `{example}`"),
+    ))
+}
+
+/// `rigid NAME in FRAME { rigid_item* }`.
+fn parse_rigid(input: ParseStream) -> syn::Result<TopItem> {
+    let kw: kw::rigid = input.parse()?;
+    let name = parse_name(input, "a rigid body name after `rigid`")?;
+    if !input.peek(Token![in]) {
+        return Err(err_help(
+            input.span(),
+            "expected `in` after the rigid body's name",
+            format!("found {}", found(input)),
+            "write e.g. `rigid hub in A { inertia J about a3; }`",
+        ));
+    }
+    input.parse::<Token![in]>()?;
+    let frame = parse_name(input, "a frame name after `in`")?;
+    if !input.peek(syn::token::Brace) {
+        return Err(err(
+            input.span(),
+            "expected `{` after the rigid body's frame",
+            format!("found {}", found(input)),
+        ));
+    }
+    let content;
+    syn::braced!(content in input);
+    let mut errors = Vec::new();
+    let items = parse_items(
+        &content,
+        RIGID_KEYWORDS,
+        &mut errors,
+        |_| {},
+        rigid_item,
+    );
+    let mut body = RigidBody {
+        name,
+        frame,
+        inertia: Vec::new(),
+        mass: None,
+        span: kw.span,
+    };
+    for item in items {
+        match item {
+            RigidItem::Inertia(i) => body.inertia.push(i),
+            RigidItem::Mass(m) => {
+                if let Some(first) = &body.mass {
+                    errors.push(err_help(
+                        m.span,
+                        "duplicate `mass` item",
+                        "`mass` is already given",
+                        format!("first given on line {}", line_of(first.span)),
+                    ));
+                } else {
+                    body.mass = Some(m);
+                }
+            }
+        }
+    }
+    Ok(TopItem::Rigid(body, errors))
+}
+
+enum RigidItem {
+    Inertia(Inertia),
+    Mass(RigidMass),
+}
+
+fn rigid_item(input: ParseStream) -> syn::Result<RigidItem> {
+    if input.peek(kw::inertia) {
+        let kw: kw::inertia = input.parse()?;
+        if input.peek(Token![=]) {
+            input.parse::<Token![=]>()?;
+            if !input.peek(syn::token::Paren) {
+                return Err(err_help(
+                    input.span(),
+                    "expected `(` after `inertia =`",
+                    format!("found {}", found(input)),
+                    "write `inertia = (I11, I22, I33);` or `inertia = (I11, I22, I33, I12, I23, I31);`",
+                ));
+            }
+            let content;
+            let paren = syn::parenthesized!(content in input);
+            let mut components = Vec::new();
+            while !content.is_empty() {
+                components.push(parse_expr(&content)?);
+                if content.is_empty() {
+                    break;
+                }
+                if !content.peek(Token![,]) {
+                    return Err(err(
+                        content.span(),
+                        "expected `,` or `)`",
+                        format!("found {}", found(&content)),
+                    ));
+                }
+                content.parse::<Token![,]>()?;
+            }
+            if components.len() != 3 && components.len() != 6 {
+                return Err(err_help(
+                    paren.span.join(),
+                    "an inertia dyadic needs 3 or 6 components",
+                    format!("found {}", components.len()),
+                    "write `(I11, I22, I33)` or `(I11, I22, I33, I12, I23, I31)`",
+                ));
+            }
+            let semi = expect_semi(input, "the inertia", paren.span.close())?;
+            return Ok(RigidItem::Inertia(Inertia::Dyadic {
+                components,
+                span: join(kw.span, semi.span),
+            }));
+        }
+        let moment = parse_expr(input)?;
+        expect_word(input, kw::about, "about", "the moment of inertia", "inertia J about a3;")?;
+        let axis = parse_name(input, "a basis vector after `about`")?;
+        let semi = expect_semi(input, "the inertia", axis.span)?;
+        Ok(RigidItem::Inertia(Inertia::About {
+            moment,
+            axis,
+            span: join(kw.span, semi.span),
+        }))
+    } else if input.peek(kw::mass) {
+        let kw: kw::mass = input.parse()?;
+        let mass = parse_expr(input)?;
+        let at = if input.peek(kw::at) {
+            input.parse::<kw::at>()?;
+            Some(parse_expr(input)?)
+        } else {
+            None
+        };
+        let last = at.as_ref().map_or_else(|| full_span(&mass), full_span);
+        let semi = expect_semi(input, "the mass", last)?;
+        Ok(RigidItem::Mass(RigidMass {
+            mass,
+            at,
+            span: join(kw.span, semi.span),
+        }))
+    } else {
+        Err(err_help(
+            input.span(),
+            "expected a rigid body item",
+            format!("found {}", found(input)),
+            "rigid body items are `inertia` and `mass`",
+        ))
+    }
 }

@@ -95,6 +95,15 @@ impl Specialized {
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[non_exhaustive]
 pub enum SpecializeError {
+    /// The model has free rigid speeds, which specialization does not
+    /// handle yet.
+    #[error("model `{model}`: free speeds are not supported by specialize (free: {speeds})")]
+    FreeSpeeds {
+        /// Model.
+        model: String,
+        /// The free speeds' names.
+        speeds: String,
+    },
     /// A field has no mode count.
     #[error("no mode count given for field `{field}` of model `{model}` (fields: {fields})")]
     MissingModeCount {
@@ -419,6 +428,12 @@ pub fn specialize(
     scene: &SceneSpec,
     modes: &[(String, usize)],
 ) -> Result<Specialized, SpecializeError> {
+    if !system.free_speeds.is_empty() {
+        return Err(SpecializeError::FreeSpeeds {
+            model: system.model.clone(),
+            speeds: kanegen_runtime::ir::free_speed_names(system).join(", "),
+        });
+    }
     let field_names: Vec<&str> = system.fields.iter().map(|f| f.name.as_str()).collect();
     let fields_list = field_names.join(", ");
     if let Some(signal) = scene.unknown_signals(&system.signals).into_iter().next() {
@@ -773,6 +788,8 @@ pub fn specialize(
             equations,
             outputs,
             order: system.order,
+            free_speeds: Vec::new(),
+            inputs: Vec::new(),
         },
         modes,
         scene: scene.clone(),
@@ -1038,6 +1055,8 @@ pub(crate) mod tests {
             ],
             outputs: vec![tip("u1"), tip("u2")],
             order: 1,
+            free_speeds: Vec::new(),
+            inputs: Vec::new(),
         }
     }
 

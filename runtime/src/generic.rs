@@ -154,6 +154,15 @@ pub enum GenericError {
         /// Smallest over largest pivot magnitude.
         ratio: f64,
     },
+    /// The system has free rigid speeds (`DerivedSystem::free_speeds`),
+    /// which the generic evaluator does not integrate yet.
+    #[error("free speeds are not supported by the generic evaluator (model `{model}` has {speeds} free)")]
+    FreeSpeeds {
+        /// Model name.
+        model: String,
+        /// The free speeds' names.
+        speeds: String,
+    },
 }
 
 /// Numbers and choices that turn a derived system into a numeric one.
@@ -716,6 +725,12 @@ impl<M: MotionSource> GenericSystem<M> {
         params: &Parameters,
         motion: M,
     ) -> Result<Self, GenericError> {
+        if !system.free_speeds.is_empty() {
+            return Err(GenericError::FreeSpeeds {
+                model: system.model.clone(),
+                speeds: crate::ir::free_speed_names(system).join(", "),
+            });
+        }
         let fields = resolve_fields(system, params)?;
         let ctx = context(system, params, &fields)?;
         let mut layout = Vec::new();

@@ -57,6 +57,46 @@
 //!   into one list of state factors per term; a rate of a free signal is an
 //!   acceleration and goes, like `qdd`, to the (state-dependent) mass matrix.
 //!
+//! ## Free speeds and inputs: the representation
+//!
+//! A free speed ([`DerivedSystem::free_speeds`]) is a frame's angular-velocity
+//! (or base-velocity) component that is a generalized speed of the system,
+//! its angle (or position) a generalized coordinate (`theta3' = w3`). It
+//! **stays a signal** of [`DerivedSystem::signals`] (a [`FreeSpeed::signal`]
+//! index): every motion polynomial that mentions it is unchanged in form,
+//! and the equations of a model with `w3` free are, term by term, those of
+//! the same model with `w3` prescribed, plus one equation per free speed. At
+//! run time its value is a state (`w3`) and its rate an acceleration (`dw3`,
+//! [`SignalRef::derivative`] 1), not a function of time.
+//!
+//! - **Its equation** is one more [`EquationFamily`] per free speed, after
+//!   the field families, in the order of [`DerivedSystem::free_speeds`],
+//!   with [`EquationFamily::field`] the speed's name (`"w3"`). It is a
+//!   single row: its kernels carry no mode index [`Index::I`] (only `J`,
+//!   `K`, `L` of the coordinates it multiplies). It reads like every
+//!   equation (left-hand side = forcing), with the Kane partial velocity
+//!   taken with respect to the speed: `int rho (dvP/dw3) . aP dx + rigid
+//!   bodies + point masses - applied loads = 0`.
+//! - **Rigid-body terms** (a hub's `J dw3`) have kernels without modes: a
+//!   [`Domain::Point`] at `0` (an empty `at`) whose integrand is a weight of
+//!   constants only, no mode factor, no nested integral: the kernel's value
+//!   is that weight.
+//! - **Term kinds stay those of the elastic coordinates**: a term without
+//!   coordinates is [`TermKind::Forcing`] even when its motion factor has a
+//!   free speed, so `(J + int rho (R + x)^2) dw3` is stated as the forcing
+//!   terms `-dw3 * J` and `-dw3 * int rho (R + x)^2`, and `w3^2 M q` is a
+//!   [`TermKind::StiffnessCorrection`]. A run time lowers each monomial's
+//!   free-signal factors to state factors (beside the coordinates): a
+//!   monomial with a free rate (`dw3`) belongs to the mass matrix's row and
+//!   column of that speed, one with a free value (`w3`) is a state-dependent
+//!   term, the rest is forcing.
+//! - **Inputs** ([`DerivedSystem::inputs`]): the applied loads' named input
+//!   signals (a torque `T`, a force `F`) are appended to `signals` after the
+//!   frame's six and listed in `inputs` (indices into `signals`), so that the
+//!   forcing terms carry them as motion factors of degree 1 (`T` in the hub
+//!   equation, `F phi_i(L)` in an elastic one). An input is supplied like a
+//!   prescribed signal (its rate is never used).
+//!
 //! Everything of an order-1 model without free speeds serializes exactly as
 //! before (the new fields are omitted when empty or 1).
 
@@ -155,6 +195,56 @@ pub struct DerivedSystem {
     /// JSON form when 1.
     #[serde(default = "order_one", skip_serializing_if = "is_order_one")]
     pub order: u8,
+    /// The free rigid speeds (see the module docs): signals whose values are
+    /// states; each has one equation family after the field families, in
+    /// this order. Empty (and omitted from the JSON form) when every rigid
+    /// motion is prescribed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub free_speeds: Vec<FreeSpeed>,
+    /// The applied loads' input signals, as indices into [`Self::signals`]
+    /// (appended after the frame's components). Empty (and omitted) without
+    /// loads.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub inputs: Vec<u8>,
+}
+
+impl DerivedSystem {
+    /// The equation family of a free speed (by its position in
+    /// [`Self::free_speeds`]), if the table has it.
+    #[must_use]
+    pub fn free_equation(&self, n: usize) -> Option<&EquationFamily> {
+        let s = self.free_speeds.get(n)?;
+        let name = self.signals.get(usize::from(s.signal))?;
+        self.equations.iter().find(|e| &e.field == name)
+    }
+}
+
+/// The free speeds' names (`w3`), in the order of
+/// [`DerivedSystem::free_speeds`].
+#[must_use]
+pub fn free_speed_names(system: &DerivedSystem) -> Vec<String> {
+    system
+        .free_speeds
+        .iter()
+        .map(|s| {
+            system
+                .signals
+                .get(usize::from(s.signal))
+                .cloned()
+                .unwrap_or_else(|| format!("#{}", s.signal))
+        })
+        .collect()
+}
+
+/// A free rigid speed (see the module docs, "Free speeds and inputs").
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FreeSpeed {
+    /// The speed, as an index into [`DerivedSystem::signals`] (`w3`): it
+    /// stays a signal of the motion polynomials, its value and rate states.
+    pub signal: u8,
+    /// The name of its generalized coordinate (`theta3`, with `theta3' =
+    /// w3`); the equations never mention it (nothing depends on the angle).
+    pub angle: String,
 }
 
 fn order_one() -> u8 {

@@ -219,6 +219,8 @@ fn beam() -> DerivedSystem {
         ],
         outputs: vec![shortening, tip("u2")],
         order: 1,
+        free_speeds: Vec::new(),
+        inputs: Vec::new(),
     }
 }
 

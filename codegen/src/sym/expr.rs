@@ -634,6 +634,22 @@ impl Expr {
         Expr::from_monomials(out)
     }
 
+    /// Partial derivative by the motion signal `k` differentiated `d` times
+    /// (a free speed's partial velocity: `d vP / d w3`). Signals never occur
+    /// inside nested integrals (those are purely spatial).
+    #[must_use]
+    pub fn d_signal(&self, k: u8, d: u8) -> Expr {
+        let mut out = Vec::new();
+        for m in &self.terms {
+            for n in 0..m.atoms.len() {
+                if m.atoms[n].0 == (Atom::Signal { k, d }) {
+                    out.push(m.lower(n));
+                }
+            }
+        }
+        Expr::from_monomials(out)
+    }
+
     /// Rename spatial variables `v >= from` by `delta`.
     #[must_use]
     pub fn shift_vars(&self, from: u8, delta: i8) -> Expr {

@@ -92,6 +92,12 @@ impl Vector {
         self.map(|c| c.d_coord(field, order))
     }
 
+    /// Partial derivative by the motion signal `k` differentiated `d` times.
+    #[must_use]
+    pub fn d_signal(&self, k: u8, d: u8) -> Vector {
+        self.map(|c| c.d_signal(k, d))
+    }
+
     /// Partial derivative by spatial variable `v`.
     #[must_use]
     pub fn d_var(&self, v: u8) -> Vector {
