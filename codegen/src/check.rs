@@ -230,6 +230,12 @@ enum Kind {
     Field(usize),
     Def(usize),
     ModeCount,
+    /// A load's input signal (`torque T ...`).
+    Input,
+    /// A rigid body.
+    RigidBody,
+    /// A free speed's generalized coordinate (`theta3`).
+    FreeCoordinate,
 }
 
 impl Kind {
@@ -249,6 +255,9 @@ impl Kind {
                 _ => "a let-binding",
             },
             Kind::ModeCount => "a mode count",
+            Kind::Input => "a load's input",
+            Kind::RigidBody => "a rigid body",
+            Kind::FreeCoordinate => "a free speed's coordinate",
         }
     }
 }
@@ -436,6 +445,7 @@ impl<'a> Checker<'a> {
             let name = self.defs[i].name;
             self.define(name, Kind::Def(i));
         }
+        self.define_free_items();
         for s in frame.w_components.iter().chain(&frame.v_components) {
             let rate = format!("d{}", s.text);
             self.syms.entry(rate).or_insert(Sym {
@@ -583,6 +593,8 @@ impl<'a> Checker<'a> {
             }
         }
 
+        self.check_free_items();
+
         // --- missing items
         let missing: [(bool, &str, &str); 4] = [
             (body.density.is_none(), "density", "density rho;"),
@@ -620,6 +632,222 @@ impl<'a> Checker<'a> {
             {
                 self.report.lets.push((d.name.text.clone(), *t));
             }
+        }
+    }
+
+    /// Names of the free speeds, rigid bodies and loads.
+    fn define_free_items(&mut self) {
+        let model = self.model;
+        for f in &model.frame.free {
+            self.define(&f.coordinate, Kind::FreeCoordinate);
+        }
+        for rb in &model.rigid_bodies {
+            if rb.name.text == model.body.name.text {
+                self.error(
+                    Diagnostic::new(
+                        format!("rigid body `{}` has the elastic body's name", rb.name.text),
+                        rb.name.span,
+                    )
+                    .with_label("choose another name")
+                    .with_help(format!(
+                        "the elastic body `{}` is declared on line {}",
+                        model.body.name.text,
+                        model.body.name.span.start().line
+                    )),
+                );
+                continue;
+            }
+            self.define(&rb.name, Kind::RigidBody);
+        }
+        for t in &model.torques {
+            self.define(&t.input, Kind::Input);
+        }
+        for f in &model.body.forces {
+            self.define(&f.input, Kind::Input);
+        }
+    }
+
+    /// That `axis` is a basis vector of the frame.
+    fn axis(&mut self, axis: &Name) {
+        let basis = &self.model.frame.basis;
+        if basis.iter().any(|b| b.text == axis.text) {
+            return;
+        }
+        let list: Vec<String> = basis.iter().map(|b| format!("`{}`", b.text)).collect();
+        let mut label = format!(
+            "expected a basis vector of frame `{}`: {}",
+            self.model.frame.name.text,
+            list.join(", ")
+        );
+        if let Some(s) = suggest(&axis.text, basis.iter().map(|b| b.text.as_str())) {
+            label = format!("{label} (did you mean `{s}`?)");
+        }
+        self.error(Diagnostic::new(format!("unknown axis `{}`", axis.text), axis.span).with_label(label));
+    }
+
+    /// A vector of constants and basis vectors (a rigid body's centre).
+    fn constant_vector(&mut self, e: &Expr, what: &str) {
+        if self.expect(e, Ty::Vector, what, Ctx::default()).is_none() {
+            return;
+        }
+        let mut stack = vec![e];
+        while let Some(e) = stack.pop() {
+            match e {
+                Expr::Number { .. } => {}
+                Expr::Neg { expr, .. } => stack.push(expr),
+                Expr::Binary { lhs, rhs, .. } => {
+                    stack.push(rhs);
+                    stack.push(lhs);
+                }
+                Expr::Call { func, span, .. } => {
+                    self.error(
+                        Diagnostic::new(
+                            format!("{what} must be an expression of constants and basis vectors"),
+                            *span,
+                        )
+                        .with_label(format!("found a call to `{}`", func.text)),
+                    );
+                    return;
+                }
+                Expr::Ident(n) => match self.syms.get(&n.text).map(|s| s.kind) {
+                    Some(Kind::Constant | Kind::Basis) | None => {}
+                    Some(kind) => {
+                        let desc = kind.describe(&self.defs);
+                        self.error(
+                            Diagnostic::new(
+                                format!(
+                                    "{what} must be an expression of constants and basis vectors"
+                                ),
+                                n.span,
+                            )
+                            .with_label(format!("`{}` is {desc}", n.text)),
+                        );
+                        return;
+                    }
+                },
+            }
+        }
+    }
+
+    /// Free speeds, rigid bodies and loads.
+    fn check_free_items(&mut self) {
+        let model = self.model;
+        let frame = &model.frame;
+        let mut seen: Vec<&crate::ast::FreeDecl> = Vec::new();
+        for f in &frame.free {
+            let angular = frame.w_components.iter().any(|c| c.text == f.speed.text);
+            let base = frame.v_components.iter().any(|c| c.text == f.speed.text);
+            if !angular && !base {
+                let comps: Vec<&str> = frame
+                    .w_components
+                    .iter()
+                    .chain(&frame.v_components)
+                    .map(|c| c.text.as_str())
+                    .collect();
+                let list: Vec<String> = comps.iter().map(|c| format!("`{c}`")).collect();
+                let mut label = format!(
+                    "expected a component of the frame's angular or base velocity: {}",
+                    list.join(", ")
+                );
+                if let Some(s) = suggest(&f.speed.text, comps.iter().copied()) {
+                    label = format!("{label} (did you mean `{s}`?)");
+                }
+                self.error(
+                    Diagnostic::new(format!("unknown velocity component `{}`", f.speed.text), f.speed.span)
+                        .with_label(label),
+                );
+                continue;
+            }
+            let want = if angular { "angle" } else { "position" };
+            if f.keyword.text != want {
+                let what = if angular {
+                    "an angular-velocity component: its coordinate is an angle"
+                } else {
+                    "a base-velocity component: its coordinate is a position"
+                };
+                self.error(
+                    Diagnostic::new(format!("`{}` is {what}", f.speed.text), f.keyword.span)
+                        .with_label(format!("expected `{want}`"))
+                        .with_help(format!(
+                            "write `free {} {want} {};`",
+                            f.speed.text, f.coordinate.text
+                        )),
+                );
+            }
+            if let Some(first) = seen.iter().find(|p| p.speed.text == f.speed.text) {
+                self.error(
+                    Diagnostic::new(format!("`{}` is declared free twice", f.speed.text), f.speed.span)
+                        .with_label("already declared free")
+                        .with_help(format!("first declared free on line {}", first.span.start().line)),
+                );
+                continue;
+            }
+            seen.push(f);
+        }
+        for rb in &model.rigid_bodies {
+            if rb.frame.text != frame.name.text {
+                let mut label = format!("the model's frame is `{}`", frame.name.text);
+                if suggest(&rb.frame.text, [frame.name.text.as_str()]).is_some() {
+                    label = format!("{label} (did you mean `{}`?)", frame.name.text);
+                }
+                self.error(
+                    Diagnostic::new(format!("unknown frame `{}`", rb.frame.text), rb.frame.span)
+                        .with_label(label),
+                );
+            }
+            for item in &rb.inertia {
+                match item {
+                    crate::ast::Inertia::About { moment, axis, .. } => {
+                        let _ = self.limit(moment, false, "a moment of inertia");
+                        self.axis(axis);
+                    }
+                    crate::ast::Inertia::Dyadic { components, .. } => {
+                        for c in components {
+                            let _ = self.limit(c, false, "an inertia component");
+                        }
+                    }
+                }
+            }
+            if let Some(m) = &rb.mass {
+                let _ = self.limit(&m.mass, false, "a rigid body's mass");
+                if let Some(at) = &m.at {
+                    self.constant_vector(at, "a rigid body's centre of mass");
+                }
+            }
+        }
+        for t in &model.torques {
+            self.axis(&t.axis);
+            let rigid: Vec<&str> = model
+                .rigid_bodies
+                .iter()
+                .map(|b| b.name.text.as_str())
+                .collect();
+            if rigid.contains(&t.body.text.as_str()) {
+                continue;
+            }
+            let (message, label) = if t.body.text == model.body.name.text {
+                (
+                    format!("a torque on the elastic body `{}`", t.body.text),
+                    "torques act on rigid bodies; load the beam with `force`".to_string(),
+                )
+            } else {
+                let mut label = if rigid.is_empty() {
+                    "the model has no rigid body; declare one with `rigid NAME in A { ... }`"
+                        .to_string()
+                } else {
+                    let list: Vec<String> = rigid.iter().map(|r| format!("`{r}`")).collect();
+                    format!("expected a rigid body: {}", list.join(", "))
+                };
+                if let Some(s) = suggest(&t.body.text, rigid.iter().copied()) {
+                    label = format!("{label} (did you mean `{s}`?)");
+                }
+                (format!("unknown rigid body `{}`", t.body.text), label)
+            };
+            self.error(Diagnostic::new(message, t.body.span).with_label(label));
+        }
+        for f in &model.body.forces {
+            let _ = self.limit(&f.at, false, "a force's point");
+            self.axis(&f.axis);
         }
     }
 
@@ -827,7 +1055,10 @@ impl<'a> Checker<'a> {
                 if ctx.field_expected {
                     matches!(s.kind, Kind::Field(_) | Kind::Def(_))
                 } else {
-                    !matches!(s.kind, Kind::ModeCount) && (ctx.hand || s.kind != Kind::SignalRate)
+                    !matches!(
+                        s.kind,
+                        Kind::ModeCount | Kind::Input | Kind::RigidBody | Kind::FreeCoordinate
+                    ) && (ctx.hand || s.kind != Kind::SignalRate)
                 }
             })
             .map(|(k, _)| k.as_str())
@@ -886,6 +1117,17 @@ impl<'a> Checker<'a> {
                                 n.span,
                             )
                             .with_label("mode counts cannot appear in expressions"),
+                        );
+                        None
+                    }
+                    k @ (Kind::Input | Kind::RigidBody | Kind::FreeCoordinate) => {
+                        let what = k.describe(&self.defs);
+                        self.error(
+                            Diagnostic::new(
+                                format!("`{}` is {what}, not a value", n.text),
+                                n.span,
+                            )
+                            .with_label(format!("{what} cannot appear in expressions")),
                         );
                         None
                     }

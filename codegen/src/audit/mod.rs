@@ -106,6 +106,15 @@ fn direction_name(names: &Names, field: &str) -> String {
 /// `int rho phi_a,i phi_b,j`), else written out.
 fn kernel_name(names: &Names, density: &str, k: &Kernel, upper: &str, st: Style) -> String {
     let it = &k.integrand;
+    if is_rigid_kernel(k) {
+        // A rigid body's kernel (see the IR's "free speeds"): its weight.
+        let w = notation::weight(names, &it.weight, "x", st);
+        return if it.weight.terms.len() > 1 {
+            format!("({w})")
+        } else {
+            w
+        };
+    }
     let is_density = it.weight.terms.len() == 1
         && it.weight.terms[0].x_power == 0
         && it.weight.terms[0].coeff.num == 1
@@ -135,9 +144,24 @@ fn kernel_name(names: &Names, density: &str, k: &Kernel, upper: &str, st: Style)
     notation::kernel(names, k, upper, st)
 }
 
+/// A kernel without modes at the point 0: a rigid body's term.
+fn is_rigid_kernel(k: &Kernel) -> bool {
+    matches!(&k.domain, Domain::Point { at } if at.terms.is_empty())
+        && k.integrand.modes.is_empty()
+        && k.integrand.nested.is_empty()
+}
+
 fn term_line(names: &Names, density: &str, upper: &str, t: &Term, st: Style) -> String {
     let m = notation::motion(names, &t.motion, st);
     let k = kernel_name(names, density, &t.kernel, upper, st);
+    if is_rigid_kernel(&t.kernel) && k == "1" && t.coordinate.is_none() {
+        // A rigid load: the input alone.
+        return if t.motion.terms.len() > 1 {
+            format!("({m})")
+        } else {
+            m
+        };
+    }
     let mot = if m == "1" {
         String::new()
     } else if m == "-1" {
@@ -185,16 +209,22 @@ fn family(out: &mut String, d: &Derivation, f: Format, eq: &EquationFamily) {
         .map_or(String::new(), |k| {
             format!(" (direction {})", names.basis[k as usize])
         });
-    heading(
-        out,
-        f,
-        3,
-        &format!(
+    let free = names
+        .free
+        .iter()
+        .find(|fm| names.signals[usize::from(fm.signal)] == eq.field);
+    let title = match free {
+        Some(fm) => format!(
+            "Equation of the free speed `{}` (coordinate `{}`), one row",
+            eq.field, fm.angle
+        ),
+        None => format!(
             "Equations of `{}`{dir}, i = 1..{}",
             eq.field,
             count_of(names, &eq.field)
         ),
-    );
+    };
+    heading(out, f, 3, &title);
     let kinds = [
         TermKind::Mass,
         TermKind::Gyroscopic,
@@ -250,6 +280,65 @@ fn family(out: &mut String, d: &Derivation, f: Format, eq: &EquationFamily) {
             }
         }
         out.push('\n');
+    }
+}
+
+/// Per free speed, the terms of the field equations that carry it (its
+/// value or rate) in their motion factor, by family and kind: the coupling
+/// of the beam to the free rigid motion (the free speed's own equation,
+/// above, couples back through its terms with coordinates).
+fn coupling(out: &mut String, d: &Derivation, f: Format) {
+    let names = &d.kinematics.names;
+    let st = style(f);
+    let density = density_name(d);
+    let upper = upper_text(d, st);
+    let nfields = d.system.fields.len();
+    for fs in &d.system.free_speeds {
+        let speed = &d.system.signals[usize::from(fs.signal)];
+        heading(
+            out,
+            f,
+            2,
+            &format!("Coupling of the field equations with the free speed `{speed}`"),
+        );
+        let _ = writeln!(
+            out,
+            "Terms whose motion factor has `{speed}` or `d{speed}` (states, not signals of time).\n"
+        );
+        for eq in d.system.equations.iter().take(nfields) {
+            let mentions = |t: &&Term| {
+                t.motion
+                    .terms
+                    .iter()
+                    .any(|m| m.factors.iter().any(|(s, _)| s.signal == fs.signal))
+            };
+            let terms: Vec<&Term> = eq.terms.iter().filter(mentions).collect();
+            if terms.is_empty() {
+                continue;
+            }
+            let mut kinds: Vec<TermKind> = terms.iter().map(|t| t.kind).collect();
+            kinds.dedup();
+            let _ = match f {
+                Format::Text => writeln!(out, "  in the equations of `{}`:", eq.field),
+                _ => writeln!(out, "In the equations of `{}`:\n", eq.field),
+            };
+            for kind in kinds {
+                for t in terms.iter().filter(|t| t.kind == kind) {
+                    let line = format!(
+                        "{}: {}",
+                        kind.label(),
+                        term_line(names, &density, &upper, t, st)
+                    );
+                    match f {
+                        Format::Text => {
+                            let _ = writeln!(out, "    {line}");
+                        }
+                        _ => item(out, f, &math(f, &line)),
+                    }
+                }
+            }
+            out.push('\n');
+        }
     }
 }
 
@@ -350,10 +439,23 @@ pub fn render(d: &Derivation, f: Format) -> String {
             _ => item(&mut out, f, &format!("{label}: {}", math(f, &vec(pv)))),
         }
     }
+    for (n, pv) in k.free_partial_velocities.iter().enumerate() {
+        let speed = &names.signals[usize::from(names.free[n].signal)];
+        let label = format!("dvP/d{speed} of the free speed `{speed}`");
+        match f {
+            Format::Text => {
+                let _ = writeln!(out, "{label} =\n    {}\n", vec(pv));
+            }
+            _ => item(&mut out, f, &format!("{label}: {}", math(f, &vec(pv)))),
+        }
+    }
     out.push('\n');
     heading(&mut out, f, 2, "Equations of motion");
     for eq in &d.system.equations {
         family(&mut out, d, f, eq);
+    }
+    if !d.system.free_speeds.is_empty() {
+        coupling(&mut out, d, f);
     }
     if !k.hand.is_empty() {
         heading(&mut out, f, 2, "Hand-stated items");
