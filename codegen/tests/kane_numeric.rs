@@ -27,6 +27,17 @@
 //! strain energy (degree 4 in `q`) is differenced by the 4-point stencil
 //! `[8(U(h)-U(-h)) - (U(2h)-U(-2h))]/(12h)`, exact for degree 4.
 //!
+//! With a free hub (`free w3`, a rigid hub with a full inertia dyadic and an
+//! offset mass centre, an input torque `T` about a3 on it and an input force
+//! `F` along a2 at the tip), the direct side also evaluates the free speed's
+//! equation
+//!
+//! `R_w3 = int rho (dvP/dw3) . aP dx + m_tip (dvP/dw3 . aP)(L)
+//!        + a3 . (I . dw + w x I . w) + m_h (dvC/dw3) . aC - T - F (dvP/dw3)(L) . a2`
+//!
+//! (`dvP/dw3` by differencing `vP` in `w3`, `vC = vO + w x c`), and each
+//! elastic row gets `- F (dvP/dqdot_i)(L) . a2`.
+//!
 //! Tolerance: 1e-9 relative to the largest coefficient in the row (the
 //! issue's figure); both sides integrate to ~1e-13, and the interpolation
 //! loses about three digits more.
@@ -56,7 +67,15 @@ struct Variant {
     tip_mass: f64,
     /// The order of the derived equations compared.
     order: u8,
+    /// `w3` free, with the hub, the torque and the tip force (module docs).
+    free: bool,
 }
+
+/// The free hub's rigid body: inertia dyadic (I11, I22, I33, I12, I23, I31),
+/// mass, centre (c1, c2, 0).
+const HUB_INERTIA: [f64; 6] = [0.7, 0.9, 2.5, 0.11, -0.07, 0.05];
+const HUB_MASS: f64 = 3.0;
+const HUB_CENTRE: [f64; 2] = [0.2, -0.15];
 
 const L: f64 = 10.0;
 const RHO: f64 = 1.2;
@@ -80,6 +99,22 @@ fn source(v: Variant) -> String {
             1,
         );
         extra.push_str(", m_tip");
+    }
+    if v.free {
+        s = s.replace(
+            "    base_velocity vO = (v1, v2, v3);\n",
+            "    base_velocity vO = (v1, v2, v3);\n    free w3 angle theta3;\n",
+        );
+        s = s.replacen(
+            "    strain_energy =",
+            "    force F at L along a2;\n    strain_energy =",
+            1,
+        );
+        s.push_str(
+            "\nrigid hub in A {\n    inertia = (I11, I22, J, I12, I23, I31);\n    \
+             mass m_h at c1 * a1 + c2 * a2;\n}\ntorque T about a3 on hub;\n",
+        );
+        extra.push_str(", J, I11, I22, I12, I23, I31, m_h, c1, c2");
     }
     s.replace(
         "constants L, rho, EA, EIzz, EIyy;",
@@ -110,6 +145,9 @@ struct Motion {
     dw: [f64; 3],
     v: [f64; 3],
     dv: [f64; 3],
+    /// The inputs: the torque on the hub and the tip force.
+    torque: f64,
+    force: f64,
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -204,8 +242,9 @@ impl Beam {
         })
     }
 
-    /// Kane residuals, per field and row; and the per-row magnitude scale.
-    fn residual(&self, v: Variant, m: &Motion, st: &State) -> [Vec<f64>; 3] {
+    /// Kane residuals, per field and row, and (with a free hub) the free
+    /// speed's.
+    fn residual(&self, v: Variant, m: &Motion, st: &State) -> ([Vec<f64>; 3], f64) {
         let n = self.grid.nodes().len();
         let u = self.displacement(v, st);
         let vel = |x: f64, u: &[[f64; 3]; 3]| -> [f64; 3] {
@@ -240,7 +279,11 @@ impl Beam {
                         tip = v.tip_mass * val;
                     }
                 }
-                let inertia = self.grid.integrate_values(&integrand) + tip;
+                let mut inertia = self.grid.integrate_values(&integrand) + tip;
+                if v.free {
+                    let vr = add(vel(L, &ub[n]), scale(vel(L, &u[n]), -1.0));
+                    inertia -= m.force * vr[1];
+                }
                 // dU/dq by the 4-point stencil (U has degree 4: exact).
                 let h = 1e-2;
                 let at = |dq: f64| {
@@ -252,7 +295,52 @@ impl Beam {
                 out[f].push(inertia + elastic);
             }
         }
-        out
+        if !v.free {
+            return (out, 0.0);
+        }
+        // The free speed w3: the beam's partial velocity by differencing vP
+        // (affine in w) in w3.
+        let vel_w = |x: f64, u: &[[f64; 3]; 3], w3: f64| -> [f64; 3] {
+            let r = [v.hub + x, 0.0, 0.0];
+            let w = [m.w[0], m.w[1], w3];
+            add(add(m.v, cross(w, add(r, u[0]))), u[1])
+        };
+        let mut xs: Vec<f64> = self.grid.nodes().to_vec();
+        xs.push(L);
+        let mut integrand = vec![0.0; n];
+        let mut tip = 0.0;
+        let mut tip_pv = [0.0; 3];
+        for (k, &x) in xs.iter().enumerate() {
+            let pv = add(
+                vel_w(x, &u[k], m.w[2] + 1.0),
+                scale(vel_w(x, &u[k], m.w[2]), -1.0),
+            );
+            let val = dot(pv, acc(x, &u[k]));
+            if k < n {
+                integrand[k] = RHO * val;
+            } else {
+                tip = v.tip_mass * val;
+                tip_pv = pv;
+            }
+        }
+        // The hub: omega = w, alpha = dw, vC = vO + w x c.
+        let [i11, i22, i33, i12, i23, i31] = HUB_INERTIA;
+        let inertia = [[i11, i12, i31], [i12, i22, i23], [i31, i23, i33]];
+        let apply = |a: [f64; 3]| -> [f64; 3] {
+            std::array::from_fn(|r| (0..3).map(|c| inertia[r][c] * a[c]).sum())
+        };
+        let moment = add(apply(m.dw), cross(m.w, apply(m.w)));
+        let c = [HUB_CENTRE[0], HUB_CENTRE[1], 0.0];
+        let a_c = add(
+            add(add(m.dv, cross(m.w, m.v)), cross(m.dw, c)),
+            cross(m.w, cross(m.w, c)),
+        );
+        let pv_c = cross([0.0, 0.0, 1.0], c);
+        let rigid = moment[2] + HUB_MASS * dot(pv_c, a_c);
+        let free = self.grid.integrate_values(&integrand) + tip + rigid
+            - m.torque
+            - m.force * tip_pv[1];
+        (out, free)
     }
 }
 
@@ -264,17 +352,28 @@ fn derived_residual(
     m: &Motion,
     st: &State,
     fields: &[&str; 3],
-) -> [Vec<f64>; 3] {
-    let mut values = [[0.0; 2]; 6];
+) -> ([Vec<f64>; 3], f64) {
+    let mut values = vec![[0.0; 2]; sys.signals.len()];
     for k in 0..3 {
         values[k] = [m.w[k], m.dw[k]];
         values[3 + k] = [m.v[k], m.dv[k]];
     }
+    for (s, name) in sys.signals.iter().enumerate().skip(6) {
+        values[s] = [if name == "T" { m.torque } else { m.force }, 0.0];
+    }
     let fidx = |name: &str| fields.iter().position(|f| *f == name).unwrap();
     let mut out = [vec![], vec![], vec![]];
+    let mut free = 0.0;
     for eq in &sys.equations {
-        let a = fidx(&eq.field);
-        let rows = ctx.field(&eq.field).map_or(0, |f| f.count);
+        // The free speed's family is one row, its kernels without index i.
+        let is_free = eq.field == "w3" && !sys.free_speeds.is_empty();
+        let row_field = (!is_free).then_some(eq.field.as_str());
+        let a = if is_free { 0 } else { fidx(&eq.field) };
+        let rows = if is_free {
+            1
+        } else {
+            ctx.field(&eq.field).map_or(0, |f| f.count)
+        };
         let mut r = vec![0.0; rows];
         if rows == 0 {
             out[a] = r;
@@ -290,7 +389,7 @@ fn derived_residual(
                 continue;
             }
             let names: Vec<&str> = factors.iter().map(|c| c.field.as_str()).collect();
-            let k = kernel_tensor(&t.kernel, Some(&eq.field), &names, ctx).unwrap();
+            let k = kernel_tensor(&t.kernel, row_field, &names, ctx).unwrap();
             // The state vector of each factor, padded to four axes with [1].
             let one = vec![1.0];
             let mut z: Vec<&Vec<f64>> = factors
@@ -324,9 +423,13 @@ fn derived_residual(
                 "a linear mass term is constant"
             );
         }
-        out[a] = r;
+        if is_free {
+            free = r[0];
+        } else {
+            out[a] = r;
+        }
     }
-    out
+    (out, free)
 }
 
 /// `a/2 + a^2/8`: the foreshortening integrand to degree 4 (`a` = the
@@ -398,6 +501,18 @@ fn run(v: Variant, counts: [usize; 3], seed: u64) {
     if v.tip_mass != 0.0 {
         constants.insert("m_tip".into(), v.tip_mass);
     }
+    if v.free {
+        let names = ["I11", "I22", "J", "I12", "I23", "I31"];
+        for (n, x) in names.iter().zip(HUB_INERTIA) {
+            constants.insert((*n).to_string(), x);
+        }
+        constants.insert("m_h".into(), HUB_MASS);
+        constants.insert("c1".into(), HUB_CENTRE[0]);
+        constants.insert("c2".into(), HUB_CENTRE[1]);
+        assert_eq!(sys.free_speeds.len(), 1);
+        assert_eq!(sys.signals[6..], ["T".to_string(), "F".to_string()]);
+        assert_eq!(sys.inputs, [6, 7]);
+    }
     let mut ctx = KernelContext::new(sys, constants).unwrap();
     for f in 0..3 {
         ctx.add_field(fields[f], families[f].as_ref(), counts[f]);
@@ -418,6 +533,8 @@ fn run(v: Variant, counts: [usize; 3], seed: u64) {
         dw: r3(),
         v: r3(),
         dv: r3(),
+        torque: 0.8,
+        force: -0.6,
     };
     let mut rng = Lcg(seed ^ 0x9e37);
     let mut vecs = |scale: f64| -> [Vec<f64>; 3] {
@@ -431,15 +548,34 @@ fn run(v: Variant, counts: [usize; 3], seed: u64) {
     // The residual's coefficients in the scaling e, from 8 Chebyshev nodes.
     let nodes: [f64; 8] =
         std::array::from_fn(|k| (std::f64::consts::PI * (2 * k + 1) as f64 / 16.0).cos());
-    let samples: Vec<[Vec<f64>; 3]> = nodes
+    let samples: Vec<([Vec<f64>; 3], f64)> = nodes
         .iter()
         .map(|&e| beam.residual(v, &m, &st.scaled(e)))
         .collect();
-    let derived = derived_residual(sys, &ctx, &m, &st, &fields);
+    let (derived, derived_free) = derived_residual(sys, &ctx, &m, &st, &fields);
     let mut compared_nonlinear = false;
+    if v.free {
+        let y: [f64; 8] = std::array::from_fn(|k| samples[k].1);
+        let c = poly_coefficients(&nodes, &y);
+        let direct: f64 = c[..=usize::from(v.order)].iter().sum();
+        let scale = c[..=usize::from(v.order)]
+            .iter()
+            .fold(1e-300_f64, |s, x| s.max(x.abs()));
+        let rel = (derived_free - direct).abs() / scale;
+        assert!(
+            rel < 1e-9,
+            "order {}: the free speed's equation: derived {derived_free} vs direct {direct} \
+             (relative {rel:e}; coefficients {c:?})",
+            v.order
+        );
+        assert!(
+            c[1].abs() > 1e-6 * scale,
+            "the coupling to the beam must be present"
+        );
+    }
     for f in 0..3 {
         for i in 0..counts[f] {
-            let y: [f64; 8] = std::array::from_fn(|k| samples[k][f][i]);
+            let y: [f64; 8] = std::array::from_fn(|k| samples[k].0[f][i]);
             let c = poly_coefficients(&nodes, &y);
             let direct: f64 = c[..=usize::from(v.order)].iter().sum();
             let scale = c[..=usize::from(v.order)]
@@ -510,6 +646,7 @@ fn hdv_order_3_matches_direct_kane_evaluation() {
             hub: 0.0,
             tip_mass: 0.0,
             order: 3,
+            free: false,
         },
         [2, 3, 2],
         6,
@@ -524,6 +661,7 @@ fn hdv_order_2_with_hub_and_tip_mass_matches_direct_kane_evaluation() {
             hub: 1.5,
             tip_mass: 0.4,
             order: 2,
+            free: false,
         },
         [1, 2, 2],
         7,
@@ -538,6 +676,7 @@ fn hdv_order_3_with_hub_and_tip_mass_matches_direct_kane_evaluation() {
             hub: 1.5,
             tip_mass: 0.4,
             order: 3,
+            free: false,
         },
         [1, 2, 2],
         8,
@@ -552,6 +691,7 @@ fn cl_matches_direct_kane_evaluation() {
             hub: 0.0,
             tip_mass: 0.0,
             order: 1,
+            free: false,
         },
         [2, 3, 2],
         1,
@@ -566,6 +706,7 @@ fn hdv_matches_direct_kane_evaluation() {
             hub: 0.0,
             tip_mass: 0.0,
             order: 1,
+            free: false,
         },
         [2, 3, 2],
         2,
@@ -580,6 +721,7 @@ fn hdv_with_hub_offset_matches_direct_kane_evaluation() {
             hub: 1.5,
             tip_mass: 0.0,
             order: 1,
+            free: false,
         },
         [1, 3, 2],
         3,
@@ -594,6 +736,7 @@ fn hdv_with_tip_mass_matches_direct_kane_evaluation() {
             hub: 0.0,
             tip_mass: 0.7,
             order: 1,
+            free: false,
         },
         [2, 2, 2],
         4,
@@ -608,8 +751,54 @@ fn cl_with_hub_and_tip_mass_matches_direct_kane_evaluation() {
             hub: 2.0,
             tip_mass: 0.3,
             order: 1,
+            free: false,
         },
         [2, 2, 1],
         5,
+    );
+}
+
+#[test]
+fn hdv_free_hub_order_1_matches_direct_kane_evaluation() {
+    run(
+        Variant {
+            hdv: true,
+            hub: 1.5,
+            tip_mass: 0.4,
+            order: 1,
+            free: true,
+        },
+        [2, 3, 2],
+        11,
+    );
+}
+
+#[test]
+fn hdv_free_hub_order_3_matches_direct_kane_evaluation() {
+    run(
+        Variant {
+            hdv: true,
+            hub: 1.5,
+            tip_mass: 0.4,
+            order: 3,
+            free: true,
+        },
+        [1, 2, 2],
+        12,
+    );
+}
+
+#[test]
+fn cl_free_hub_matches_direct_kane_evaluation() {
+    run(
+        Variant {
+            hdv: false,
+            hub: 0.8,
+            tip_mass: 0.0,
+            order: 1,
+            free: true,
+        },
+        [2, 2, 2],
+        13,
     );
 }
