@@ -659,11 +659,27 @@ impl<'a> Checker<'a> {
             }
             self.define(&rb.name, Kind::RigidBody);
         }
-        for t in &model.torques {
-            self.define(&t.input, Kind::Input);
-        }
-        for f in &model.body.forces {
-            self.define(&f.input, Kind::Input);
+        let inputs = model
+            .torques
+            .iter()
+            .map(|t| &t.input)
+            .chain(model.body.forces.iter().map(|f| &f.input));
+        for input in inputs {
+            if let Some(free) = model.frame.free.iter().find(|f| f.speed.text == input.text) {
+                self.error(
+                    Diagnostic::new(
+                        format!("`{}` is a free speed and cannot also be an input", input.text),
+                        input.span,
+                    )
+                    .with_label("a free speed is a state of the system, not a signal of time")
+                    .with_help(format!(
+                        "declared free on line {}; name the load's input otherwise, e.g. `T`",
+                        free.span.start().line
+                    )),
+                );
+                continue;
+            }
+            self.define(input, Kind::Input);
         }
     }
 
