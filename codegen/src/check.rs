@@ -668,7 +668,10 @@ impl<'a> Checker<'a> {
             if let Some(free) = model.frame.free.iter().find(|f| f.speed.text == input.text) {
                 self.error(
                     Diagnostic::new(
-                        format!("`{}` is a free speed and cannot also be an input", input.text),
+                        format!(
+                            "`{}` is a free speed and cannot also be an input",
+                            input.text
+                        ),
                         input.span,
                     )
                     .with_label("a free speed is a state of the system, not a signal of time")
@@ -698,7 +701,9 @@ impl<'a> Checker<'a> {
         if let Some(s) = suggest(&axis.text, basis.iter().map(|b| b.text.as_str())) {
             label = format!("{label} (did you mean `{s}`?)");
         }
-        self.error(Diagnostic::new(format!("unknown axis `{}`", axis.text), axis.span).with_label(label));
+        self.error(
+            Diagnostic::new(format!("unknown axis `{}`", axis.text), axis.span).with_label(label),
+        );
     }
 
     /// A vector of constants and basis vectors (a rigid body's centre).
@@ -769,8 +774,11 @@ impl<'a> Checker<'a> {
                     label = format!("{label} (did you mean `{s}`?)");
                 }
                 self.error(
-                    Diagnostic::new(format!("unknown velocity component `{}`", f.speed.text), f.speed.span)
-                        .with_label(label),
+                    Diagnostic::new(
+                        format!("unknown velocity component `{}`", f.speed.text),
+                        f.speed.span,
+                    )
+                    .with_label(label),
                 );
                 continue;
             }
@@ -792,9 +800,15 @@ impl<'a> Checker<'a> {
             }
             if let Some(first) = seen.iter().find(|p| p.speed.text == f.speed.text) {
                 self.error(
-                    Diagnostic::new(format!("`{}` is declared free twice", f.speed.text), f.speed.span)
-                        .with_label("already declared free")
-                        .with_help(format!("first declared free on line {}", first.span.start().line)),
+                    Diagnostic::new(
+                        format!("`{}` is declared free twice", f.speed.text),
+                        f.speed.span,
+                    )
+                    .with_label("already declared free")
+                    .with_help(format!(
+                        "first declared free on line {}",
+                        first.span.start().line
+                    )),
                 );
                 continue;
             }
@@ -1139,11 +1153,8 @@ impl<'a> Checker<'a> {
                     k @ (Kind::Input | Kind::RigidBody | Kind::FreeCoordinate) => {
                         let what = k.describe(&self.defs);
                         self.error(
-                            Diagnostic::new(
-                                format!("`{}` is {what}, not a value", n.text),
-                                n.span,
-                            )
-                            .with_label(format!("{what} cannot appear in expressions")),
+                            Diagnostic::new(format!("`{}` is {what}, not a value", n.text), n.span)
+                                .with_label(format!("{what} cannot appear in expressions")),
                         );
                         None
                     }

@@ -810,7 +810,9 @@ fn derive_at(model: &ast::Model, order: u8) -> Result<Kinematics, Vec<DeriveErro
     }
     let load = |pv: &Vector, signal: u8, c: usize| -> Expr {
         // Kane's active force `F . dvP/du` on the left-hand side.
-        pv.0[c].mul(&Expr::atom(Atom::Signal { k: signal, d: 0 })).neg()
+        pv.0[c]
+            .mul(&Expr::atom(Atom::Signal { k: signal, d: 0 }))
+            .neg()
     };
 
     let mut equations = Vec::with_capacity(nf);

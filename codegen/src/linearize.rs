@@ -17,8 +17,8 @@
 use crate::derive::{Kinematics, Names, Site};
 use crate::sym::{Atom, Expr, Idx, Monomial, Q};
 use kanegen_runtime::ir::{
-    CoordRef, DerivedSystem, Domain, EquationFamily, FieldInfo, FreeSpeed, Index, Integrand, Kernel,
-    ModeFactor, MotionMonomial, MotionPoly, Output, OutputTerm, SignalRef, Term, TermKind,
+    CoordRef, DerivedSystem, Domain, EquationFamily, FieldInfo, FreeSpeed, Index, Integrand,
+    Kernel, ModeFactor, MotionMonomial, MotionPoly, Output, OutputTerm, SignalRef, Term, TermKind,
     WeightMonomial, WeightPoly,
 };
 use std::collections::BTreeMap;
@@ -230,10 +230,7 @@ fn canonical_factors(
     first: Index,
     spatial: &[(Atom, i32)],
     names: &Names,
-) -> Option<(
-    Vec<CoordRef>,
-    (u32, Vec<(String, i32)>, Vec<ModeFactor>, Vec<Integrand>),
-)> {
+) -> Option<(Vec<CoordRef>, SpatialParts)> {
     coords.sort_by_key(|c| key(c));
     let letters: Vec<Index> = std::iter::once(first)
         .chain((0..3).filter_map(Index::of_factor).filter(|i| *i != first))

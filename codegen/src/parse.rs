@@ -612,9 +612,21 @@ impl Parse for TopItem {
         } else if input.peek(kw::torque) {
             let kw: kw::torque = input.parse()?;
             let input_name = parse_name(input, "an input name after `torque`")?;
-            expect_word(input, kw::about, "about", "the torque's input", "torque T about a3 on hub;")?;
+            expect_word(
+                input,
+                kw::about,
+                "about",
+                "the torque's input",
+                "torque T about a3 on hub;",
+            )?;
             let axis = parse_name(input, "a basis vector after `about`")?;
-            expect_word(input, kw::on, "on", "the torque's axis", "torque T about a3 on hub;")?;
+            expect_word(
+                input,
+                kw::on,
+                "on",
+                "the torque's axis",
+                "torque T about a3 on hub;",
+            )?;
             let body = parse_name(input, "a rigid body after `on`")?;
             let semi = expect_semi(input, "the torque", body.span)?;
             Ok(TopItem::Torque(Torque {
@@ -1029,9 +1041,21 @@ impl Parse for BodyItem {
         } else if input.peek(kw::force) {
             let kw: kw::force = input.parse()?;
             let input_name = parse_name(input, "an input name after `force`")?;
-            expect_word(input, kw::at, "at", "the force's input", "force F at L along a2;")?;
+            expect_word(
+                input,
+                kw::at,
+                "at",
+                "the force's input",
+                "force F at L along a2;",
+            )?;
             let at = parse_expr(input)?;
-            expect_word(input, kw::along, "along", "the force's point", "force F at L along a2;")?;
+            expect_word(
+                input,
+                kw::along,
+                "along",
+                "the force's point",
+                "force F at L along a2;",
+            )?;
             let axis = parse_name(input, "a basis vector after `along`")?;
             let semi = expect_semi(input, "the force", axis.span)?;
             Ok(BodyItem::Force(Force {
@@ -1544,9 +1568,12 @@ fn assemble(
             TopItem::Rigid(r, _) => {
                 if let Some(first) = rigid_bodies.iter().find(|b| b.name == r.name) {
                     diags.push(
-                        Diagnostic::new(format!("duplicate rigid body `{}`", r.name.text), r.name.span)
-                            .with_label("a rigid body of this name is already given")
-                            .with_help(format!("first given on line {}", line_of(first.span))),
+                        Diagnostic::new(
+                            format!("duplicate rigid body `{}`", r.name.text),
+                            r.name.span,
+                        )
+                        .with_label("a rigid body of this name is already given")
+                        .with_help(format!("first given on line {}", line_of(first.span))),
                     );
                 } else {
                     rigid_bodies.push(r);
@@ -1842,13 +1869,7 @@ fn parse_rigid(input: ParseStream) -> syn::Result<TopItem> {
     let content;
     syn::braced!(content in input);
     let mut errors = Vec::new();
-    let items = parse_items(
-        &content,
-        RIGID_KEYWORDS,
-        &mut errors,
-        |_| {},
-        rigid_item,
-    );
+    let items = parse_items(&content, RIGID_KEYWORDS, &mut errors, |_| {}, rigid_item);
     let mut body = RigidBody {
         name,
         frame,
@@ -1926,7 +1947,13 @@ fn rigid_item(input: ParseStream) -> syn::Result<RigidItem> {
             }));
         }
         let moment = parse_expr(input)?;
-        expect_word(input, kw::about, "about", "the moment of inertia", "inertia J about a3;")?;
+        expect_word(
+            input,
+            kw::about,
+            "about",
+            "the moment of inertia",
+            "inertia J about a3;",
+        )?;
         let axis = parse_name(input, "a basis vector after `about`")?;
         let semi = expect_semi(input, "the inertia", axis.span)?;
         Ok(RigidItem::Inertia(Inertia::About {

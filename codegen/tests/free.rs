@@ -136,9 +136,16 @@ fn the_hub_equation_at_order_1_is_the_hand_derivation() {
     }
     let hand = j + rho * ((r + l).powi(3) - r.powi(3)) / 3.0;
     assert!((inertia - hand).abs() < 1e-12 * hand, "{inertia} vs {hand}");
-    assert!((torque - 1.0).abs() < 1e-15, "the torque enters as T: {torque}");
+    assert!(
+        (torque - 1.0).abs() < 1e-15,
+        "the torque enters as T: {torque}"
+    );
     // The elastic inertia coupling: one mass term, qdd_u2, constant motion.
-    let mass: Vec<&Term> = eq.terms.iter().filter(|t| t.kind == TermKind::Mass).collect();
+    let mass: Vec<&Term> = eq
+        .terms
+        .iter()
+        .filter(|t| t.kind == TermKind::Mass)
+        .collect();
     assert_eq!(mass.len(), 1);
     let c = mass[0].coordinate.as_ref().unwrap();
     assert_eq!((c.field.as_str(), c.order), ("u2", 2));
@@ -152,7 +159,11 @@ fn the_hub_equation_at_order_1_is_the_hand_derivation() {
     let on = |field: &str, order: u8| -> Vec<&Term> {
         eq.terms
             .iter()
-            .filter(|t| t.coordinate.as_ref().is_some_and(|c| c.field == field && c.order == order))
+            .filter(|t| {
+                t.coordinate
+                    .as_ref()
+                    .is_some_and(|c| c.field == field && c.order == order)
+            })
             .collect()
     };
     let sum = |terms: Vec<&Term>, f: (u8, u8)| -> Vec<f64> {
@@ -165,7 +176,10 @@ fn the_hub_equation_at_order_1_is_the_hand_derivation() {
         }
         out
     };
-    for (got, f) in [(sum(on("s", 1), w3), "w3 qd_s"), (sum(on("s", 0), dw3), "dw3 q_s")] {
+    for (got, f) in [
+        (sum(on("s", 1), w3), "w3 qd_s"),
+        (sum(on("s", 0), dw3), "dw3 q_s"),
+    ] {
         for (jj, g) in got.iter().enumerate() {
             let h = 2.0 * first_moment(jj);
             assert!((g - h).abs() < 1e-12 * h, "{f}, mode {jj}: {g} vs {h}");
@@ -185,7 +199,13 @@ fn the_hub_equation_at_order_1_is_the_hand_derivation() {
         .terms
         .iter()
         .filter(|t| planar(t))
-        .map(|t| format!("{:?} {:?}", t.kind, t.coordinate.as_ref().map(|c| (&c.field, c.order))))
+        .map(|t| {
+            format!(
+                "{:?} {:?}",
+                t.kind,
+                t.coordinate.as_ref().map(|c| (&c.field, c.order))
+            )
+        })
         .collect();
     assert_eq!(
         kept,
@@ -236,15 +256,28 @@ fn hub_beam_audit_free_part() {
 fn refused_downstream() {
     let d = hub_beam(1);
     let scene = kanegen::scene::seed_scenes().into_iter().next().unwrap();
-    let modes: Vec<(String, usize)> = d.system.fields.iter().map(|f| (f.name.clone(), 2)).collect();
+    let modes: Vec<(String, usize)> = d
+        .system
+        .fields
+        .iter()
+        .map(|f| (f.name.clone(), 2))
+        .collect();
     let e = kanegen::specialize::specialize(&d.system, &scene, &modes).unwrap_err();
-    assert!(e.to_string().contains("free speeds are not supported by specialize"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("free speeds are not supported by specialize"),
+        "{e}"
+    );
     let params = kanegen_runtime::generic::Parameters::default();
     let motion = |_t: f64, _v: &mut [[f64; 2]]| {};
     let e = kanegen_runtime::generic::GenericSystem::new(&d.system, &params, motion)
         .err()
         .unwrap();
-    assert!(e.to_string().contains("free speeds are not supported by the generic evaluator"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("free speeds are not supported by the generic evaluator"),
+        "{e}"
+    );
 }
 
 // ---------------------------------------------------------------------------
@@ -272,7 +305,10 @@ fn bad(name: &str, from: &str, to: &str, at: &str) {
     assert!(HUB_BEAM.contains(from), "{from}");
     let src = HUB_BEAM.replacen(from, to, 1);
     let out = rejected(&src);
-    assert!(out.contains(&line_col(&src, at)), "{name}: expected at `{at}`:\n{out}");
+    assert!(
+        out.contains(&line_col(&src, at)),
+        "{name}: expected at `{at}`:\n{out}"
+    );
     insta::assert_snapshot!(name, out);
 }
 
@@ -318,7 +354,12 @@ fn bad_free_speeds() {
 
 #[test]
 fn bad_rigid_bodies() {
-    bad("rigid_unknown_frame", "rigid hub in A {", "rigid hub in B {", "B {");
+    bad(
+        "rigid_unknown_frame",
+        "rigid hub in A {",
+        "rigid hub in B {",
+        "B {",
+    );
     bad(
         "rigid_unknown_axis",
         "inertia J about a3;",
@@ -457,10 +498,10 @@ proptest! {
                 for (fs, eq) in s.free_speeds.iter().zip(&s.equations[s.fields.len()..]) {
                     prop_assert_eq!(&s.signals[usize::from(fs.signal)], &eq.field);
                     for t in &eq.terms {
-                        if let Domain::Point { at } = &t.kernel.domain {
-                            if at.terms.is_empty() {
-                                prop_assert!(t.kernel.integrand.modes.is_empty());
-                            }
+                        if let Domain::Point { at } = &t.kernel.domain
+                            && at.terms.is_empty()
+                        {
+                            prop_assert!(t.kernel.integrand.modes.is_empty());
                         }
                     }
                 }

@@ -156,7 +156,9 @@ pub enum GenericError {
     },
     /// The system has free rigid speeds (`DerivedSystem::free_speeds`),
     /// which the generic evaluator does not integrate yet.
-    #[error("free speeds are not supported by the generic evaluator (model `{model}` has {speeds} free)")]
+    #[error(
+        "free speeds are not supported by the generic evaluator (model `{model}` has {speeds} free)"
+    )]
     FreeSpeeds {
         /// Model name.
         model: String,
@@ -1106,8 +1108,8 @@ impl<M: MotionSource> GenericSystem<M> {
     }
 
     /// `1/2 qdot^T M qdot`: the kinetic energy of the elastic motion relative
-    /// to the moving frame (NaN for a state of the wrong length). At order
-    /// > 1 the mass matrix is the configuration's, `M(q)` (the Hessian of
+    /// to the moving frame (NaN for a state of the wrong length). Above order
+    /// 1 the mass matrix is the configuration's, `M(q)` (the Hessian of
     /// the relative kinetic energy in the rates, to the order kept).
     #[must_use]
     pub fn kinetic_energy(&self, y: &DVector<f64>) -> f64 {
@@ -1123,8 +1125,8 @@ impl<M: MotionSource> GenericSystem<M> {
         }
     }
 
-    /// `1/2 q^T K_elastic q` (NaN for a state of the wrong length). At order
-    /// > 1 plus, for each elastic product term of degree `d` (kind
+    /// `1/2 q^T K_elastic q` (NaN for a state of the wrong length). Above order
+    /// 1 plus, for each elastic product term of degree `d` (kind
     /// [`TermKind::Stiffness`], constant factor, coordinates only) with
     /// force `f_d(q)`, `q . f_d / (d + 1)`: the strain energy whose gradient
     /// the elastic forces are (Kane's method derives them so).
