@@ -34,6 +34,16 @@
 //!   variable and mode functions, no coordinate and no motion signal) is
 //!   checked by `derive`, which sees the expanded form.
 //!
+//! - free speeds, rigid bodies and loads (`docs/free-speeds.md`): a free
+//!   speed is a component of the frame's velocities, declared free once,
+//!   with `angle` (angular) or `position` (base velocity); rigid bodies are
+//!   in the model's frame, with inertias and masses of constants and a
+//!   centre of constants and basis vectors; axes are basis vectors; a
+//!   torque acts on a declared rigid body (not the elastic one); a force's
+//!   point is an expression of constants; input names are new (not a
+//!   constant, signal or free speed) and, like free coordinates, never used
+//!   in expressions.
+//!
 //! Time derivatives of the frame's signals are implied, named `d` + the
 //! signal (`dw1`, `dv2`); they may be used in hand-stated items only.
 
