@@ -154,6 +154,17 @@ pub enum GenericError {
         /// Smallest over largest pivot magnitude.
         ratio: f64,
     },
+    /// The system has free rigid speeds (`DerivedSystem::free_speeds`),
+    /// which the generic evaluator does not integrate yet.
+    #[error(
+        "free speeds are not supported by the generic evaluator (model `{model}` has {speeds} free)"
+    )]
+    FreeSpeeds {
+        /// Model name.
+        model: String,
+        /// The free speeds' names.
+        speeds: String,
+    },
 }
 
 /// Numbers and choices that turn a derived system into a numeric one.
@@ -716,6 +727,12 @@ impl<M: MotionSource> GenericSystem<M> {
         params: &Parameters,
         motion: M,
     ) -> Result<Self, GenericError> {
+        if !system.free_speeds.is_empty() {
+            return Err(GenericError::FreeSpeeds {
+                model: system.model.clone(),
+                speeds: crate::ir::free_speed_names(system).join(", "),
+            });
+        }
         let fields = resolve_fields(system, params)?;
         let ctx = context(system, params, &fields)?;
         let mut layout = Vec::new();
@@ -1092,8 +1109,8 @@ impl<M: MotionSource> GenericSystem<M> {
     }
 
     /// `1/2 qdot^T M qdot`: the kinetic energy of the elastic motion relative
-    /// to the moving frame (NaN for a state of the wrong length). At order
-    /// > 1 the mass matrix is the configuration's, `M(q)` (the Hessian of
+    /// to the moving frame (NaN for a state of the wrong length). Above order
+    /// 1 the mass matrix is the configuration's, `M(q)` (the Hessian of
     /// the relative kinetic energy in the rates, to the order kept).
     #[must_use]
     pub fn kinetic_energy(&self, y: &DVector<f64>) -> f64 {
@@ -1109,8 +1126,8 @@ impl<M: MotionSource> GenericSystem<M> {
         }
     }
 
-    /// `1/2 q^T K_elastic q` (NaN for a state of the wrong length). At order
-    /// > 1 plus, for each elastic product term of degree `d` (kind
+    /// `1/2 q^T K_elastic q` (NaN for a state of the wrong length). Above order
+    /// 1 plus, for each elastic product term of degree `d` (kind
     /// [`TermKind::Stiffness`], constant factor, coordinates only) with
     /// force `f_d(q)`, `q . f_d / (d + 1)`: the strain energy whose gradient
     /// the elastic forces are (Kane's method derives them so).
