@@ -2603,6 +2603,11 @@ fn ir_tokens(sys: &DerivedSystem) -> TokenStream {
     });
     let upper = weight(&sys.domain_upper);
     let order = sys.order;
+    let free = sys.free_speeds.iter().map(|f| {
+        let (signal, angle) = (f.signal, s(&f.angle));
+        quote!(::kanegen_runtime::ir::FreeSpeed { signal: #signal, angle: #angle })
+    });
+    let inputs = &sys.inputs;
     let eqs = sys.equations.iter().map(|e: &EquationFamily| {
         let f = s(&e.field);
         let ts = e.terms.iter().map(term);
@@ -2627,6 +2632,8 @@ fn ir_tokens(sys: &DerivedSystem) -> TokenStream {
             equations: vec![#(#eqs),*],
             outputs: vec![#(#outs),*],
             order: #order,
+            free_speeds: vec![#(#free),*],
+            inputs: vec![#(#inputs),*],
         }
     }
 }
