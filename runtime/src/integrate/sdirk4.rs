@@ -48,8 +48,8 @@
 
 use nalgebra::{DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
-use crate::linalg::{lu_factor, lu_solve};
 use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, first_guess, hermite};
+use crate::linalg::{lu_factor, lu_solve};
 use crate::system::FirstOrderSystem;
 
 const GAMMA: f64 = 0.25;
@@ -192,12 +192,13 @@ where
         const MAXIT: usize = 7;
         let n = self.y.len();
         let hg = h * GAMMA;
-        let start = if i == 0 {
-            self.f.clone_owned()
+        // Copied in place: a step allocates nothing.
+        if i == 0 {
+            self.k[0].copy_from(&self.f);
         } else {
-            self.k[i - 1].clone_owned()
-        };
-        self.k[i].copy_from(&start);
+            let (done, rest) = self.k.split_at_mut(i);
+            rest[0].copy_from(&done[i - 1]);
+        }
         let mut old: Option<f64> = None;
         for it in 0..MAXIT {
             for r in 0..n {
