@@ -20,7 +20,7 @@ use kanegen_runtime::generic::{GenericSystem, Parameters};
 use kanegen_runtime::integrate::{Method, SolverOptions, StepStatus, Stepper};
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::profile::{BoundMotion, Motion, Profile, TableProfile};
-use kanegen_runtime::system::Outputs;
+use kanegen_runtime::system::{FirstOrderSystem as _, Outputs};
 use nalgebra::DVector;
 
 use crate::Error;
@@ -654,10 +654,30 @@ pub fn initial_state(scene: &Scene, a: &Assembled, buf: &mut [f64]) -> Result<DV
     Ok(y0)
 }
 
-/// The integrator a scene asks for.
-fn solver_options(scene: &Scene, time_invariant: bool) -> Result<(Method, SolverOptions), Error> {
+/// The integrator a scene asks for. `affine`: the assembled system's
+/// `FirstOrderSystem::is_affine`
+/// (false for a scene of `order` > 1 whose equations keep products of the
+/// coordinates): the exponential methods need the linear form, so they are
+/// refused here, in the scene's words (issue 13: never a silent fallback).
+fn solver_options(
+    scene: &Scene,
+    time_invariant: bool,
+    affine: bool,
+) -> Result<(Method, SolverOptions), Error> {
     let at = |what: &str| format!("{}: {what}", scene.file);
     let s = &scene.solve;
+    if !affine && matches!(s.method.as_str(), "magnus4" | "exact") {
+        let why = if s.method == "exact" {
+            "the exact propagator is the matrix exponential of the linear equations"
+        } else {
+            "an exponential (Magnus) method integrates y' = A(t) y + b(t) and needs that linear form"
+        };
+        return Err(Error::new(at(&format!(
+            "`solve.method`: \"{}\" cannot integrate this scene: {why}, and `order = {}` keeps products of the coordinates and their rates in the equations (they are nonlinear); use method = \"auto\", \"radau5\", \"sdirk4\" or an explicit method (\"dop853\", \"dopri5\", \"rk4\"), or `order = 1`",
+            s.method,
+            scene.order()
+        ))));
+    }
     let method = match s.method.as_str() {
         "rk4" => Method::Rk4 {
             step: s.step.unwrap_or(1e-3),
@@ -686,7 +706,8 @@ fn solver_options(scene: &Scene, time_invariant: bool) -> Result<(Method, Solver
     options.rtol = s.rtol;
     options.atol = s.atol;
     options.max_steps = 50_000_000;
-    if matches!(method, Method::Exact) || (method == Method::Auto && time_invariant) {
+    // (Auto takes the propagator only for an affine system.)
+    if matches!(method, Method::Exact) || (method == Method::Auto && time_invariant && affine) {
         // The propagator steps from output time to output time.
         options.h0 = Some(s.output_every);
     } else if let Some(h) = s.step {
@@ -783,7 +804,7 @@ pub fn simulate_with(
     let names = sys.output_names().to_vec();
     let mut buf = vec![0.0; names.len()];
     let y0 = initial_state(scene, &assembled, &mut buf)?;
-    let (_, options) = solver_options(scene, assembled.time_invariant)?;
+    let (_, options) = solver_options(scene, assembled.time_invariant, sys.is_affine())?;
 
     let limit = scene.beam.length;
     let mut summary = Summary {

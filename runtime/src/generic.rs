@@ -954,7 +954,8 @@ impl<M: MotionSource> GenericSystem<M> {
             }
             outputs.push(eval);
         }
-        let constant_motion = varying.is_empty() && !poly.as_ref().is_some_and(Poly::is_time_varying);
+        let constant_motion =
+            varying.is_empty() && !poly.as_ref().is_some_and(Poly::is_time_varying);
         let time_invariant = params.time_invariant || constant_motion;
         Ok(GenericSystem {
             constant_motion,
@@ -1091,8 +1092,8 @@ impl<M: MotionSource> GenericSystem<M> {
     }
 
     /// `1/2 qdot^T M qdot`: the kinetic energy of the elastic motion relative
-    /// to the moving frame (NaN for a state of the wrong length). At order
-    /// > 1 the mass matrix is the configuration's, `M(q)` (the Hessian of
+    /// to the moving frame (NaN for a state of the wrong length). Above
+    /// order 1 the mass matrix is the configuration's, `M(q)` (the Hessian of
     /// the relative kinetic energy in the rates, to the order kept).
     #[must_use]
     pub fn kinetic_energy(&self, y: &DVector<f64>) -> f64 {
@@ -1108,8 +1109,8 @@ impl<M: MotionSource> GenericSystem<M> {
         }
     }
 
-    /// `1/2 q^T K_elastic q` (NaN for a state of the wrong length). At order
-    /// > 1 plus, for each elastic product term of degree `d` (kind
+    /// `1/2 q^T K_elastic q` (NaN for a state of the wrong length); above
+    /// order 1 plus, for each elastic product term of degree `d` (kind
     /// [`TermKind::Stiffness`], constant factor, coordinates only) with
     /// force `f_d(q)`, `q . f_d / (d + 1)`: the strain energy whose gradient
     /// the elastic forces are (Kane's method derives them so).

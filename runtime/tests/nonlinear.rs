@@ -674,15 +674,15 @@ fn implicit_methods_agree_on_a_nonlinear_system() {
 fn linear_consumers_refuse_products() {
     let sys = duffing(1.0, 1.0, 1.0);
     let y0 = DVector::from_vec(vec![0.5, 0.0]);
-    let err = Stepper::new(
+    let Err(err) = Stepper::new(
         &sys,
         0.0,
         &y0,
         1.0,
         SolverOptions::with_method(Method::Magnus4),
-    )
-    .err()
-    .expect("magnus must refuse");
+    ) else {
+        panic!("magnus must refuse")
+    };
     let SolveError::InvalidInput { reason } = &err else {
         panic!("{err}")
     };
@@ -691,9 +691,9 @@ fn linear_consumers_refuse_products() {
         "{reason}"
     );
 
-    let err = SteadyModel::from_system(&sys, BTreeMap::new())
-        .err()
-        .expect("frequencies refuse");
+    let Err(err) = SteadyModel::from_system(&sys, BTreeMap::new()) else {
+        panic!("frequencies must refuse")
+    };
     assert!(
         matches!(err, FrequencyError::Nonlinear { order: 3, .. }),
         "{err}"
@@ -713,9 +713,9 @@ fn linear_consumers_refuse_products() {
             kernel(konst(1.0), &IJKL),
         ),
     ]);
-    let err = term_matrices(&derived, &scalar_params())
-        .err()
-        .expect("matrices refuse");
+    let Err(err) = term_matrices(&derived, &scalar_params()) else {
+        panic!("term_matrices must refuse")
+    };
     assert!(
         matches!(err, GenericError::ProductTerm { degree: 3, .. }),
         "{err}"

@@ -22,7 +22,7 @@ use kanegen_runtime::generic::{GenericSystem, Parameters, output_matrices, term_
 use kanegen_runtime::ir::{DerivedSystem, TermKind};
 use kanegen_runtime::profile::BoundMotion;
 use kanegen_runtime::profile::Profile;
-use kanegen_runtime::system::Outputs as _;
+use kanegen_runtime::system::{FirstOrderSystem as _, Outputs as _};
 use nalgebra::DMatrix;
 use std::collections::BTreeMap;
 
@@ -62,6 +62,15 @@ pub fn c_files(scene: &Scene, prefix: &str) -> Result<CFiles, Error> {
     check_prefix(prefix).map_err(|e| Error::new(format!("export c: {e}")))?;
     let at = |what: &str| format!("{}: {what}", scene.file);
     let a = assemble_with(scene, Specialize::Scene)?;
+    // The emitter bakes term matrices; a product term (a scene of order > 1)
+    // has a tensor, and leaving it out would export the order-1 model.
+    if !a.system.is_affine() {
+        return Err(Error::new(at(&format!(
+            "export c: `order = {}`: the equations keep products of the coordinates and their rates ({} nonlinear terms), and the C kernel (also an FMU's) is emitted for linear equations only; export the scene with `order = 1`, or simulate it with `kanegen simulate`",
+            scene.order(),
+            a.system.product_terms().len()
+        ))));
+    }
     // The emitter needs the whole specialization (signal classes, scene spec).
     let spec = a
         .specialized

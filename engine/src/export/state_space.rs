@@ -42,7 +42,7 @@
 
 use kanegen::scene_file::Signal;
 use kanegen::specialize::{fold_monomial, render_term, signal_name};
-use kanegen_runtime::system::Outputs;
+use kanegen_runtime::system::{FirstOrderSystem as _, Outputs};
 use nalgebra::{DMatrix, DVector};
 
 use super::{input_names, input_signals, state_names};
@@ -124,6 +124,16 @@ pub fn state_space(scene: &Scene, at: Option<f64>) -> Result<StateSpace, Error> 
     let asm = assemble_with(scene, Specialize::Scene)?;
     let derived = &asm.derived;
     let sys = &asm.system;
+    // `A, B` are the linear equations; a scene of order > 1 keeps products
+    // of the state in its terms, which a matrix cannot hold (freezing them
+    // would silently export the order-1 model instead).
+    if !sys.is_affine() {
+        return Err(here(&format!(
+            "`order = {}`: the equations keep products of the coordinates and their rates ({} nonlinear terms), and A, B, C, D describe only linear ones; export the scene with `order = 1` (the linearization about the undeformed state)",
+            scene.order(),
+            sys.product_terms().len()
+        )));
+    }
     let signals = &derived.signals;
     let inputs = input_signals(scene, signals);
     let input_of = |s: u8| inputs.iter().position(|(k, _)| *k == usize::from(s));

@@ -87,8 +87,8 @@
 
 use nalgebra::{DMatrix, DVector, DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
-use crate::linalg::{lu_factor, lu_solve};
 use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, first_guess};
+use crate::linalg::{lu_factor, lu_solve};
 use crate::system::FirstOrderSystem;
 
 const SQRT3_6: f64 = 0.288_675_134_594_812_9; // sqrt(3) / 6

@@ -48,8 +48,8 @@
 
 use nalgebra::{DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
-use crate::linalg::{lu_factor, lu_factor_complex, lu_solve, lu_solve_complex};
 use super::{Kernel, SolveError, SolverOptions, Stats, error_norm, first_guess};
+use crate::linalg::{lu_factor, lu_factor_complex, lu_solve, lu_solve_complex};
 use crate::system::FirstOrderSystem;
 
 /// Nodes `(4 -+ sqrt 6) / 10, 1`.
@@ -429,8 +429,7 @@ where
             return Ok(false);
         }
         // Accepted.
-        let recompute_jac =
-            !(self.time_invariant && self.affine) && iterations > 2 && rate > 1e-3;
+        let recompute_jac = !(self.time_invariant && self.affine) && iterations > 2 && rate > 1e-3;
         let mut factor = (safety * self.predict(h, norm)).min(MAX_FACTOR);
         if self.rejected {
             factor = factor.min(1.0);
