@@ -35,12 +35,12 @@
 
 use crate::emit::{
     BakedValues, EmitError, EmitOptions, KernelSummary, camel_case, emit_kernel, fnv1a,
-    linear_part, linear_term_matrices, product_tensors, render_file,
+    linear_part, linear_term_matrices, output_values, product_tensors, render_file,
 };
 use crate::scene::SceneSpec;
 use crate::specialize::{SpecializeError, Specialized, specialize};
 use kanegen_runtime::frequencies::Frozen;
-use kanegen_runtime::generic::{GenericError, GenericSystem, Parameters, output_matrices};
+use kanegen_runtime::generic::{GenericError, GenericSystem, Parameters};
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::quadrature::QuadratureOptions;
 use std::collections::BTreeMap;
@@ -574,7 +574,8 @@ impl Config {
                     };
                     let terms = linear_term_matrices(&spec.system, &params).map_err(err)?;
                     let tensors = product_tensors(&spec.system, &params).map_err(err)?;
-                    let outputs = output_matrices(&spec.system, &params).map_err(err)?;
+                    let (outputs, output_tensors) =
+                        output_values(&spec.system, &params).map_err(err)?;
                     // The modal damping matrix, from the kept fields' mass
                     // and elastic stiffness (the runtime's own assembly, so
                     // kernel and engine agree).
@@ -591,6 +592,7 @@ impl Config {
                         baked: Some(BakedValues {
                             terms: &terms,
                             outputs: &outputs,
+                            output_tensors: &output_tensors,
                             damping: damping.as_ref(),
                             tensors: &tensors,
                         }),

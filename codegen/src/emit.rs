@@ -28,7 +28,7 @@ use crate::plan::{
 };
 use crate::scene::SignalClass;
 use crate::specialize::{Specialized, signal_name};
-use kanegen_runtime::generic::{OutputMatrix, TermMatrix};
+use kanegen_runtime::generic::{OutputMatrix, OutputTensor, TermMatrix};
 use kanegen_runtime::ir::{
     CoordRef, DerivedSystem, Domain, EquationFamily, FieldInfo, Index, Integrand, Kernel,
     ModeFactor, MotionMonomial, MotionPoly, Output, OutputTerm, Rational, SignalRef, Term,
@@ -125,8 +125,13 @@ pub struct BakedValues<'a> {
     /// applied to the specialized system.
     pub terms: &'a [TermMatrix],
     /// Every output term's matrix, from
-    /// [`kanegen_runtime::generic::output_matrices`].
+    /// [`kanegen_runtime::generic::output_matrices`] (terms of up to two
+    /// coordinates, see [`output_values`]).
     pub outputs: &'a [OutputMatrix],
+    /// The tensor of every output term of three or four coordinates (a
+    /// higher-order model's outputs are of degree up to `order + 1`), from
+    /// [`output_values`]; empty for a linear model.
+    pub output_tensors: &'a [OutputTensor],
     /// The modal damping matrix of the scene's `[damping]` (n x n over the
     /// kept coordinates, from
     /// [`kanegen_runtime::generic::GenericSystem::damping_matrix`]), added
@@ -210,6 +215,53 @@ pub fn linear_term_matrices(
         m.term = back(m.equation, m.term);
     }
     Ok(out)
+}
+
+/// The numeric values of every output term of `system` (a specialized
+/// system): terms of up to two coordinates as matrices, indexed as in
+/// `system` (what [`kanegen_runtime::generic::output_matrices`] gives for a
+/// linear model), and the longer terms of a higher-order model (the
+/// foreshortening of the tip to degree `order + 1`) as tensors, which
+/// `output_matrices` refuses. Terms of zero-mode fields are left out.
+///
+/// # Errors
+/// As `output_matrices`.
+pub fn output_values(
+    system: &DerivedSystem,
+    params: &kanegen_runtime::generic::Parameters,
+) -> Result<(Vec<OutputMatrix>, Vec<OutputTensor>), kanegen_runtime::generic::GenericError> {
+    use kanegen_runtime::generic::{output_matrices, output_tensors};
+    let kept: Vec<Vec<usize>> = system
+        .outputs
+        .iter()
+        .map(|o| {
+            (0..o.terms.len())
+                .filter(|t| o.terms[*t].coordinates.len() <= 2)
+                .collect()
+        })
+        .collect();
+    if kept
+        .iter()
+        .zip(&system.outputs)
+        .all(|(k, o)| k.len() == o.terms.len())
+    {
+        return Ok((output_matrices(system, params)?, Vec::new()));
+    }
+    let mut short = system.clone();
+    for o in &mut short.outputs {
+        o.terms.retain(|t| t.coordinates.len() <= 2);
+    }
+    let back = |o: usize, t: usize| kept.get(o).and_then(|k| k.get(t)).copied().unwrap_or(t);
+    // (An assembly error names the output, not the term: nothing to renumber.)
+    let mut matrices = output_matrices(&short, params)?;
+    for m in &mut matrices {
+        m.term = back(m.output, m.term);
+    }
+    let tensors = output_tensors(system, params)?
+        .into_iter()
+        .filter(|t| t.coordinates.len() > 2)
+        .collect();
+    Ok((matrices, tensors))
 }
 
 /// The kernel tensors of every term of degree 2 or more of `system` (a
@@ -340,6 +392,10 @@ pub struct KernelSummary {
     pub outputs: Vec<String>,
     /// Whether beam properties are baked.
     pub baked: bool,
+    /// The model's order (1: linear; more: products of coordinates).
+    pub order: u8,
+    /// Nonzero baked entries of the product terms (0 for a linear kernel).
+    pub product_entries: usize,
 }
 
 /// An emitted kernel: its items and a summary.
@@ -1190,6 +1246,9 @@ impl Plan<'_> {
                         }
                     })
                     .collect();
+                // The entry scaled by the group's coefficient, if it has one
+                // (`let v = v;` would be a redundant local).
+                let scale_v = k.as_ref().map(|k| quote!(let v = #k * v;));
                 let vars: Vec<Ident> = (0..arity).map(|a| format_ident!("s{a}")).collect();
                 let prod: TokenStream = {
                     let ys: Vec<TokenStream> = vars.iter().map(|v| quote!(y[#v])).collect();
@@ -1218,7 +1277,8 @@ impl Plan<'_> {
                     doc(&format!(
                         "Entries `(row, column, [state indices], value)` of the state-dependent \
                          mass matrix `M(q)[row, column] += {}value * prod y[state]`, multiplied by \
-                         `{}`, from:\n{terms_doc}",
+                         `{}`; the motion group's terms (those multiplying accelerations \
+                         go here, the others to the residual):\n{terms_doc}",
                         if k.is_some() { "c * " } else { "" },
                         self.render_poly(&g.poly)
                     ))
@@ -1226,7 +1286,7 @@ impl Plan<'_> {
                     doc(&format!(
                         "Entries `(row, [state indices], value)` of the residual \
                          `r[row] += {}value * prod y[state]` (state `y = [q; qdot]`), multiplied \
-                         by `{}`, from:\n{terms_doc}",
+                         by `{}`; the motion group's terms:\n{terms_doc}",
                         if k.is_some() { "c * " } else { "" },
                         self.render_poly(&g.poly)
                     ))
@@ -1242,7 +1302,7 @@ impl Plan<'_> {
                     let ds = partials.iter().map(|(s, e)| quote!(d[(i, #s)] += w * #e;));
                     jac_loops.push(quote! {
                         for &(i, j, [#(#vars),*], v) in &Self::#name {
-                            let v = #sv;
+                            #scale_v
                             m2[(i, j)] += v * #prod;
                             let w = v * qdd[j];
                             #(#ds)*
@@ -1260,7 +1320,7 @@ impl Plan<'_> {
                     let ds = partials.iter().map(|(s, e)| quote!(d[(i, #s)] += v * #e;));
                     jac_loops.push(quote! {
                         for &(i, [#(#vars),*], v) in &Self::#name {
-                            let v = #sv;
+                            #scale_v
                             #(#ds)*
                         }
                     });
@@ -1645,6 +1705,7 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
         let mut parts = Vec::new();
         for (t, term) in output.terms.iter().enumerate() {
             let mut slices = Vec::new();
+            let mut bases = Vec::new();
             for c in &term.coordinates {
                 if c.order > 1 {
                     return Err(EmitError::UnsupportedOrder {
@@ -1658,11 +1719,21 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
                     what: format!("output {}", output.name),
                     message: format!("unknown field `{}`", c.field),
                 })?;
-                let off = usize_lit(c.order as usize * n + plan.offsets[k]);
-                let len = usize_lit(plan.counts[k]);
+                let base = c.order as usize * n + plan.offsets[k];
+                bases.push(base);
+                let (off, len) = (usize_lit(base), usize_lit(plan.counts[k]));
                 slices.push((quote!(y.fixed_rows::<#len>(#off)), plan.counts[k]));
             }
             let name = format!("OUT_{o}_{t}");
+            if slices.len() > 2 {
+                // A higher-order model's output term (degree up to
+                // `order + 1`): a sparse table, like the product terms.
+                if let Some(e) = long_output(&plan, sys, o, t, &bases, &slices, &mut consts)? {
+                    out_reads_state = true;
+                    parts.push(e);
+                }
+                continue;
+            }
             let ty_o = match slices.len() {
                 0 => quote!(f64),
                 1 => svector(slices[0].1),
@@ -2235,6 +2306,8 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
         groups: groups.iter().map(|g| g.label.clone()).collect(),
         outputs: out_names.iter().map(|s| (*s).to_string()).collect(),
         baked: plan.baked.is_some(),
+        order: sys.order,
+        product_entries: plan.nonlinear.iter().map(|g| g.entries.len()).sum(),
     };
     let dropped_fields: Vec<String> = spec
         .dropped
@@ -2295,6 +2368,26 @@ pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<Emitted
             )
         },
     );
+    let struct_doc = if plan.nonlinear.is_empty() {
+        struct_doc
+    } else {
+        let entries: usize = plan.nonlinear.iter().map(|g| g.entries.len()).sum();
+        format!(
+            "{struct_doc}\n\nOrder {}: {} terms of degree 2 and more, baked into {entries} \
+             nonzero entries in {} motion groups ({} numerically zero or merged tensor entries \
+             left out){}. `rhs_inplace` adds them to the linear part and \
+             `jacobian_at_inplace` differentiates them analytically; the system is not affine.",
+            sys.order,
+            plan.products.len(),
+            plan.nonlinear.len(),
+            plan.dropped_entries,
+            if plan.has_mass_products() {
+                "; the mass matrix depends on `q` and is factorized (fixed-size LU) per evaluation"
+            } else {
+                ""
+            },
+        )
+    };
     let sdoc = doc(&struct_doc);
     let ti_fn = if ti {
         quote!(
@@ -2571,6 +2664,97 @@ fn term(t: &Term) -> TokenStream {
     let m = motion(&t.motion);
     let k = kernel(&t.kernel);
     quote!(::kanegen_runtime::ir::Term { kind: ::kanegen_runtime::ir::TermKind::#kind, coordinate: #c, products: vec![#(#products),*], motion: #m, kernel: #k })
+}
+
+/// The sparse table of an output term of three or four coordinates (a
+/// higher-order model's), `out += sum value * prod y[state]`, and the
+/// expression that sums it; `None` when every entry is numerically zero.
+/// Entries are merged over permutations of the state indices (products
+/// commute) and those below `1e-13` of the largest left out, as for the
+/// product terms (`bake_products`). Needs baked beam properties: with
+/// run-time ones the kernel would have to assemble a tensor at run time,
+/// which the higher-order kernels do not do (they are refused earlier).
+fn long_output(
+    plan: &Plan<'_>,
+    sys: &DerivedSystem,
+    o: usize,
+    t: usize,
+    bases: &[usize],
+    slices: &[(TokenStream, usize)],
+    consts: &mut Vec<TokenStream>,
+) -> Result<Option<TokenStream>, EmitError> {
+    let output = &sys.outputs[o];
+    let what = format!("output {}", output.name);
+    let err = |message: String| EmitError::KernelValue {
+        model: sys.model.clone(),
+        what: what.clone(),
+        message,
+    };
+    let b = plan.baked.ok_or_else(|| {
+        err(format!(
+            "an output term multiplies {} coordinates, which needs baked beam properties",
+            slices.len()
+        ))
+    })?;
+    let tensor = b
+        .output_tensors
+        .iter()
+        .find(|m| m.output == o && m.term == t)
+        .map(|m| &m.tensor)
+        .ok_or_else(|| err("no numeric tensor was supplied for this output term".into()))?;
+    let mut dims = [1usize; 4];
+    for (a, (_, c)) in slices.iter().enumerate() {
+        dims[a] = *c;
+    }
+    if tensor.dims != dims || tensor.data.len() != dims.iter().product::<usize>() {
+        return Err(err(format!(
+            "expected a tensor of extents {dims:?}, got {:?}",
+            tensor.dims
+        )));
+    }
+    if let Some(v) = tensor.data.iter().find(|v| !v.is_finite()) {
+        return Err(err(format!("an entry is {v}")));
+    }
+    let mut merged: BTreeMap<Vec<usize>, f64> = BTreeMap::new();
+    let mut idx = [0usize; 4];
+    for (flat, v) in tensor.data.iter().enumerate() {
+        if *v == 0.0 {
+            continue;
+        }
+        let mut rest = flat;
+        for a in (0..4).rev() {
+            idx[a] = rest % dims[a];
+            rest /= dims[a];
+        }
+        let mut state: Vec<usize> = bases.iter().zip(idx).map(|(b, i)| b + i).collect();
+        state.sort_unstable();
+        *merged.entry(state).or_default() += v;
+    }
+    let scale = merged.values().fold(0.0f64, |m, v| m.max(v.abs()));
+    merged.retain(|_, v| *v != 0.0 && v.abs() > 1e-13 * scale);
+    if merged.is_empty() {
+        return Ok(None);
+    }
+    let arity = slices.len();
+    let (arity_l, len) = (usize_lit(arity), usize_lit(merged.len()));
+    let rows = merged.iter().map(|(st, v)| {
+        let st = st.iter().map(|x| usize_lit(*x));
+        let v = lit(*v);
+        quote!(([#(#st),*], #v))
+    });
+    let id = format_ident!("OUT_{o}_{t}");
+    let d = doc(&format!(
+        "Output `{}`, term `{}`: entries `([state indices], value)` of \
+         `out += value * prod y[state]` (state `y = [q; qdot]`).",
+        output.name,
+        crate::specialize::render_kernel(&output.terms[t].kernel)
+    ));
+    consts.push(quote!(#d const #id: [([usize; #arity_l], f64); #len] = [#(#rows),*];));
+    let vars: Vec<Ident> = (0..arity).map(|a| format_ident!("s{a}")).collect();
+    let prod = vars.iter().fold(quote!(v), |a, s| quote!(#a * y[#s]));
+    Ok(Some(quote!(
+        Self::#id.iter().map(|&([#(#vars),*], v)| #prod).sum::<f64>()
+    )))
 }
 
 fn ir_tokens(sys: &DerivedSystem) -> TokenStream {
