@@ -1,7 +1,8 @@
 //! Generates the kernels the integration tests check, exactly as a user's
 //! build script would: both shipped models, the five seed scenes of the
 //! paper plus the unspecialized one, with baked beam properties; and a few
-//! variants with run-time beam properties or run-time constant signals.
+//! variants with run-time beam properties or run-time constant signals; and
+//! kernels of `hdv` derived to order 3 (products of coordinates).
 
 use kanegen::Config;
 use kanegen::scene::{SceneSpec, SignalClass, seed_scenes};
@@ -91,4 +92,28 @@ fn main() {
         .constants(&BEAM)
         .out_name("hdv_damped")
         .compile_or_exit();
+    // Order 3 (products of coordinates, docs/higher-order.md), modes
+    // (2, 3, 0): under lateral translation `s` is excited only through the
+    // u2 products (at order 1 it is dropped); spin-up forces both fields.
+    Config::new()
+        .model("hdv")
+        .order(3)
+        .modes3(2, 3, 0)
+        .scene(SceneSpec::at_rest("lateral_translation").signal("v2", SignalClass::TimeVarying))
+        .scene(SceneSpec::at_rest("spin_up").signal("w3", SignalClass::TimeVarying))
+        .constants(&BEAM)
+        .out_name("hdv3_kernels")
+        .compile_or_exit();
+    // Orders 1 and 3 at 5 modes per field, every signal moving (all three
+    // fields kept), for the benches.
+    for order in [1, 3] {
+        Config::new()
+            .model("hdv")
+            .order(order)
+            .modes3(5, 5, 5)
+            .scene(SceneSpec::full())
+            .constants(&BEAM)
+            .out_name(&format!("hdv{order}_bench_5_5_5"))
+            .compile_or_exit();
+    }
 }

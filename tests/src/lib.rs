@@ -59,6 +59,24 @@ pub mod hdv_bench_8_10_10 {
     kanegen_runtime::include_kernels!("hdv_bench_8_10_10");
 }
 
+/// HDV kernels derived to order 3 (products of coordinates), modes
+/// (2, 3, 0): lateral translation and spin-up, beam baked.
+pub mod hdv3 {
+    kanegen_runtime::include_kernels!("hdv3_kernels");
+}
+
+/// The unspecialized HDV kernel at order 1, modes (5, 5, 5), for the
+/// benches (next to [`hdv3_bench_5_5_5`]).
+pub mod hdv1_bench_5_5_5 {
+    kanegen_runtime::include_kernels!("hdv1_bench_5_5_5");
+}
+
+/// The unspecialized HDV kernel at order 3, modes (5, 5, 5), for the
+/// benches.
+pub mod hdv3_bench_5_5_5 {
+    kanegen_runtime::include_kernels!("hdv3_bench_5_5_5");
+}
+
 /// Shared helpers of the integration tests: scene motions, the generic
 /// reference path, coordinate maps between a kernel and the full system, and
 /// a fixed-step integrator that serves fixed- and dynamic-size states alike.
