@@ -224,16 +224,21 @@ type Factors = Vec<(CoordRef, u16, Idx)>;
 /// field) every assignment of their summation indices is tried and the one
 /// with the smallest kernel kept, so that equal terms written with the
 /// indices swapped group into one.
+/// The canonical factors of a term and its integrand key (x power,
+/// constants, mode factors, nested integrals), as [`canonical_factors`]
+/// returns them.
+type Canonical = (
+    Vec<CoordRef>,
+    (u32, Vec<(String, i32)>, Vec<ModeFactor>, Vec<Integrand>),
+);
+
 fn canonical_factors(
     mut coords: Factors,
     key: impl Fn(&(CoordRef, u16, Idx)) -> (u8, u16),
     first: Index,
     spatial: &[(Atom, i32)],
     names: &Names,
-) -> Option<(
-    Vec<CoordRef>,
-    (u32, Vec<(String, i32)>, Vec<ModeFactor>, Vec<Integrand>),
-)> {
+) -> Option<Canonical> {
     coords.sort_by_key(|c| key(c));
     let letters: Vec<Index> = std::iter::once(first)
         .chain((0..3).filter_map(Index::of_factor).filter(|i| *i != first))

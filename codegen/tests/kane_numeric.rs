@@ -15,8 +15,9 @@
 //! physics (`docs/higher-order.md`), the foreshortening of an inextensible
 //! centreline to degree 4, `u1 = s - int (a/2 + a^2/8)` with
 //! `a = u2'^2 + u3'^2`, and the bending energy from the curvature to degree
-//! 4 (`kappa_z^2 = u2''^2 (1 + u2'^2) + c`, `kappa_y^2 = u3''^2 (1 + u3'^2)
-//! + c`, `c = u2' u2'' u3' u3''`); [`series_match_the_closed_forms`] checks
+//! 4 (`kappa_z^2 = u2''^2 (1 + u2'^2) + c`,
+//! `kappa_y^2 = u3''^2 (1 + u3'^2) + c`, `c = u2' u2'' u3' u3''`);
+//! [`series_match_the_closed_forms`] checks
 //! these series against the closed forms they expand.
 //!
 //! `R` is a polynomial of degree at most 7 in a scaling `e` of

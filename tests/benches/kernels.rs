@@ -1,8 +1,12 @@
 //! Right-hand-side evaluation: generated fixed-size kernels versus the
 //! generic (dynamic-size) path, for several mode counts and scenes, and
-//! specialized versus unspecialized kernels on each seed scene.
+//! specialized versus unspecialized kernels on each seed scene, and the
+//! cost of order 3 (products of coordinates) at 5 modes per field: `rhs`
+//! and `jacobian_at_inplace` of the order-1 and order-3 kernels and of the
+//! order-3 generic path.
 //!
 //! `cargo bench -p kanegen-tests --bench kernels`
+//! (`-- order` for the order-3 group only)
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use kanegen_runtime::ir::DerivedSystem;
@@ -10,8 +14,9 @@ use kanegen_runtime::system::FirstOrderSystem;
 use kanegen_tests::harness::{self, Rng, generic, modes3};
 use kanegen_tests::{
     cl, cl_bench_4_6_6, cl_bench_8_10_10, hdv, hdv_bench_4_6_6, hdv_bench_8_10_10,
+    hdv1_bench_5_5_5, hdv3_bench_5_5_5,
 };
-use nalgebra::{Dim, OVector, U1};
+use nalgebra::{Dim, OMatrix, OVector, U1};
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -41,6 +46,48 @@ where
             black_box(&dy);
         });
     });
+}
+
+/// Time `jacobian_at_inplace` of any system at the state of [`bench_rhs`].
+fn bench_jacobian<S: FirstOrderSystem>(c: &mut Criterion, group: &str, id: &str, sys: &S)
+where
+    nalgebra::DefaultAllocator:
+        nalgebra::allocator::Allocator<S::Dim> + nalgebra::allocator::Allocator<S::Dim, S::Dim>,
+{
+    let mut rng = Rng(42);
+    let mut y: OVector<f64, S::Dim> = OVector::zeros_generic(sys.dim(), U1);
+    for v in y.iter_mut() {
+        *v = 0.01 * rng.uniform();
+    }
+    let mut jac: OMatrix<f64, S::Dim, S::Dim> = OMatrix::zeros_generic(sys.dim(), sys.dim());
+    let mut t = 0.0;
+    c.benchmark_group(group).bench_function(id, |b| {
+        b.iter(|| {
+            t += 1e-3;
+            sys.jacobian_at_inplace(black_box(t), black_box(&y), &mut jac);
+            black_box(&jac);
+        });
+    });
+}
+
+/// Order 1 versus order 3 of `hdv` at modes (5, 5, 5), every signal moving
+/// (no field dropped, N = 30): the generated kernels' `rhs` and
+/// `jacobian_at_inplace` (the order-1 one is the constant Jacobian plus
+/// the motion-dependent part), and the order-3 generic path's.
+fn order_three(c: &mut Criterion) {
+    let e: Motion = everything;
+    let k1 = hdv1_bench_5_5_5::HdvFull::new(e);
+    let k3 = hdv3_bench_5_5_5::HdvFull::new(e);
+    let sys3 = kanegen::derive_model_order("hdv", 3)
+        .expect("derive")
+        .system;
+    let g3 = generic(&sys3, &modes3(&sys3, [5, 5, 5]), e);
+    bench_rhs(c, "order_rhs", "generated/order1/hdv/5-5-5/N=30", &k1);
+    bench_rhs(c, "order_rhs", "generated/order3/hdv/5-5-5/N=30", &k3);
+    bench_rhs(c, "order_rhs", "generic/order3/hdv/5-5-5/N=30", &g3);
+    bench_jacobian(c, "order_jacobian", "generated/order1/hdv/5-5-5/N=30", &k1);
+    bench_jacobian(c, "order_jacobian", "generated/order3/hdv/5-5-5/N=30", &k3);
+    bench_jacobian(c, "order_jacobian", "generic/order3/hdv/5-5-5/N=30", &g3);
 }
 
 macro_rules! generated_vs_generic {
@@ -240,6 +287,6 @@ fn config() -> Criterion {
 criterion_group! {
     name = benches;
     config = config();
-    targets = generated_versus_generic, specialized_versus_full
+    targets = generated_versus_generic, specialized_versus_full, order_three
 }
 criterion_main!(benches);
