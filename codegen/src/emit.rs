@@ -1238,7 +1238,10 @@ impl Plan<'_> {
                 .join("\n");
             for ((mass, arity), entries) in tables {
                 let name = format_ident!("{}{arity}_{}", if mass { "MQ" } else { "R" }, g.name);
-                let len = usize_lit(entries.len());
+                // A `&'static` slice, not an array: an associated array
+                // constant of the generic kernel type is not promoted to a
+                // static, so each use would copy the whole table onto the
+                // stack (hundreds of kB at 5 modes per field).
                 let arity_l = usize_lit(arity);
                 let rows: Vec<TokenStream> = entries
                     .iter()
@@ -1301,16 +1304,16 @@ impl Plan<'_> {
                     ))
                 };
                 if mass {
-                    consts.push(quote!(#d const #name: [(usize, usize, [usize; #arity_l], f64); #len] = [#(#rows),*];));
+                    consts.push(quote!(#d const #name: &'static [(usize, usize, [usize; #arity_l], f64)] = &[#(#rows),*];));
                     let sv = scaled(quote!(v));
                     rhs_loops.push(quote! {
-                        for &(i, j, [#(#vars),*], v) in &Self::#name {
+                        for &(i, j, [#(#vars),*], v) in Self::#name {
                             m2[(i, j)] += #sv * #prod;
                         }
                     });
                     let ds = partials.iter().map(|(s, e)| quote!(d[(i, #s)] += w * #e;));
                     jac_loops.push(quote! {
-                        for &(i, j, [#(#vars),*], v) in &Self::#name {
+                        for &(i, j, [#(#vars),*], v) in Self::#name {
                             #scale_v
                             m2[(i, j)] += v * #prod;
                             let w = v * qdd[j];
@@ -1319,16 +1322,16 @@ impl Plan<'_> {
                     });
                 } else {
                     has_r = true;
-                    consts.push(quote!(#d const #name: [(usize, [usize; #arity_l], f64); #len] = [#(#rows),*];));
+                    consts.push(quote!(#d const #name: &'static [(usize, [usize; #arity_l], f64)] = &[#(#rows),*];));
                     let sv = scaled(quote!(v));
                     rhs_loops.push(quote! {
-                        for &(i, [#(#vars),*], v) in &Self::#name {
+                        for &(i, [#(#vars),*], v) in Self::#name {
                             r[i] += #sv * #prod;
                         }
                     });
                     let ds = partials.iter().map(|(s, e)| quote!(d[(i, #s)] += v * #e;));
                     jac_loops.push(quote! {
-                        for &(i, [#(#vars),*], v) in &Self::#name {
+                        for &(i, [#(#vars),*], v) in Self::#name {
                             #scale_v
                             #(#ds)*
                         }
@@ -2751,7 +2754,7 @@ fn long_output(
         return Ok(None);
     }
     let arity = slices.len();
-    let (arity_l, len) = (usize_lit(arity), usize_lit(merged.len()));
+    let arity_l = usize_lit(arity);
     let rows = merged.iter().map(|(st, v)| {
         let st = st.iter().map(|x| usize_lit(*x));
         let v = lit(*v);
@@ -2764,7 +2767,7 @@ fn long_output(
         output.name,
         crate::specialize::render_kernel(&output.terms[t].kernel)
     ));
-    consts.push(quote!(#d const #id: [([usize; #arity_l], f64); #len] = [#(#rows),*];));
+    consts.push(quote!(#d const #id: &'static [([usize; #arity_l], f64)] = &[#(#rows),*];));
     let vars: Vec<Ident> = (0..arity).map(|a| format_ident!("s{a}")).collect();
     let prod = vars.iter().fold(quote!(v), |a, s| quote!(#a * y[#s]));
     Ok(Some(quote!(

@@ -67,7 +67,7 @@ fn hdv3_lateral_0_1_0() {
     assert!(code.contains("fn is_affine(&self) -> bool {\n        false"));
     assert!(code.contains("const MQ2_"), "q-dependent mass matrix");
     assert!(
-        code.contains("const OUT_0_1: [([usize; 4], f64); 1]"),
+        code.contains("const OUT_0_1: &'static [([usize; 4], f64)]"),
         "quartic output"
     );
     assert_eq!(g.kernels[0].order, 3);
