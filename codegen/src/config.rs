@@ -347,7 +347,7 @@ impl Config {
             }
             cfg.scenes.push(scene.spec(&sys));
             read.push(path.clone());
-            for (_, sig) in &scene.motion {
+            for (_, sig) in scene.motion.iter().chain(&scene.inputs) {
                 if let crate::scene_file::Signal::Table { file, .. } = sig {
                     read.push(file.clone());
                 }

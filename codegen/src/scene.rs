@@ -102,7 +102,10 @@ pub struct SceneSpec {
     pub default_signal: SignalClass,
     /// Class of each named signal.
     pub signals: BTreeMap<String, SignalClass>,
-    /// Names of the wanted outputs (e.g. `tip_u2`); empty means all.
+    /// Names of the wanted outputs (e.g. `tip_u2`); empty means all. From
+    /// a scene file of a model with free speeds, this may also name free
+    /// speeds and angles (`w3`, `theta3`: states, not outputs of the
+    /// derived system, so not for specialization to resolve).
     pub outputs: Vec<String>,
     /// Fields whose initial state (coordinates or speeds) may be nonzero.
     pub initially_nonzero: Vec<String>,
@@ -112,6 +115,19 @@ pub struct SceneSpec {
     /// it in their constant velocity matrix; kernels with run-time beam
     /// properties refuse it (the matrix is not polynomial in them).
     pub damping: BTreeMap<String, f64>,
+    /// The model's input signals (its applied loads' `T`, `F`; a scene
+    /// file's `[inputs]`), by name. Their class is in
+    /// [`SceneSpec::signals`] like a motion signal's: an input the scene
+    /// leaves out is [`SignalClass::Zero`], so specialization may drop the
+    /// terms it multiplies ([`SceneSpec::zero_inputs`]).
+    pub inputs: Vec<String>,
+    /// The model's free rigid speeds (`w3`), by name: signals whose value
+    /// is a state, never known to be zero or constant.
+    /// [`SceneSpec::class_of`] answers [`SignalClass::TimeVarying`] for
+    /// them whatever [`SceneSpec::signals`] or
+    /// [`SceneSpec::default_signal`] say, so that no term they multiply is
+    /// dropped.
+    pub free_speeds: Vec<String>,
 }
 
 impl SceneSpec {
@@ -126,6 +142,8 @@ impl SceneSpec {
             outputs: Vec::new(),
             initially_nonzero: vec!["*".into()],
             damping: BTreeMap::new(),
+            inputs: Vec::new(),
+            free_speeds: Vec::new(),
         }
     }
 
@@ -141,6 +159,8 @@ impl SceneSpec {
             outputs: Vec::new(),
             initially_nonzero: Vec::new(),
             damping: BTreeMap::new(),
+            inputs: Vec::new(),
+            free_speeds: Vec::new(),
         }
     }
 
@@ -159,9 +179,52 @@ impl SceneSpec {
         self
     }
 
-    /// The class of signal `name` under this scene.
+    /// Declare `name` an input signal of the model (an applied load's `T`)
+    /// with class `class` ([`SignalClass::Zero`] for an input the scene
+    /// leaves out).
+    #[must_use]
+    pub fn input(mut self, name: &str, class: SignalClass) -> SceneSpec {
+        if !self.inputs.iter().any(|i| i == name) {
+            self.inputs.push(name.to_string());
+        }
+        self.signal(name, class)
+    }
+
+    /// Declare `name` a free speed of the model (`w3`): its value is a
+    /// state, so its class is always [`SignalClass::TimeVarying`].
+    #[must_use]
+    pub fn free_speed(mut self, name: &str) -> SceneSpec {
+        if !self.free_speeds.iter().any(|f| f == name) {
+            self.free_speeds.push(name.to_string());
+        }
+        self
+    }
+
+    /// Whether `name` is a free speed ([`SceneSpec::free_speeds`]).
+    #[must_use]
+    pub fn is_free(&self, name: &str) -> bool {
+        self.free_speeds.iter().any(|f| f == name)
+    }
+
+    /// The inputs ([`SceneSpec::inputs`]) that are identically zero under
+    /// this scene (left out of the scene's `[inputs]`, or given `kind =
+    /// "zero"`): the terms they multiply vanish.
+    #[must_use]
+    pub fn zero_inputs(&self) -> Vec<String> {
+        self.inputs
+            .iter()
+            .filter(|i| self.class_of(i) == SignalClass::Zero)
+            .cloned()
+            .collect()
+    }
+
+    /// The class of signal `name` under this scene
+    /// ([`SignalClass::TimeVarying`] for a free speed).
     #[must_use]
     pub fn class_of(&self, name: &str) -> SignalClass {
+        if self.is_free(name) {
+            return SignalClass::TimeVarying;
+        }
         self.signals
             .get(name)
             .copied()
@@ -219,12 +282,14 @@ impl SceneSpec {
     }
 
     /// Whether no signal varies in time (every signal zero or constant):
-    /// such a scene gives a linear time-invariant system.
+    /// such a scene gives a linear time-invariant system. Never with free
+    /// speeds (their values are states, see [`SceneSpec::free_speeds`]).
     #[must_use]
     pub fn is_constant_motion(&self) -> bool {
-        std::iter::once(&self.default_signal)
+        self.free_speeds.is_empty()
+            && std::iter::once(&self.default_signal)
             .chain(self.signals.values())
-            .all(|c| matches!(c, SignalClass::Zero | SignalClass::Constant(_)))
+                .all(|c| matches!(c, SignalClass::Zero | SignalClass::Constant(_)))
     }
 
     /// One line describing the scene, for headers and audits: its name and
@@ -242,16 +307,17 @@ impl SceneSpec {
     }
 
     /// The signal classes, wanted outputs and initial state, in words: the
-    /// named signals that are not zero (sorted by name), and the class of
-    /// the others unless it is zero.
+    /// named signals that are not zero (sorted by name), the free speeds
+    /// (`w3: free`), and the class of the others unless it is zero.
     #[must_use]
     pub fn describe(&self) -> String {
         let mut sig: Vec<String> = self
             .signals
             .iter()
-            .filter(|(_, c)| **c != SignalClass::Zero)
+            .filter(|(n, c)| **c != SignalClass::Zero && !self.is_free(n))
             .map(|(n, c)| format!("{n}: {c}"))
             .collect();
+        sig.extend(self.free_speeds.iter().map(|n| format!("{n}: free")));
         if self.default_signal != SignalClass::Zero {
             sig.push(format!("other signals: {}", self.default_signal));
         }
@@ -259,14 +325,19 @@ impl SceneSpec {
     }
 
     /// [`SceneSpec::describe`] for a model with signals `signals`: every
-    /// signal that is not zero, in the model's order.
+    /// signal that is not zero, in the model's order (a free speed as
+    /// `w3: free`).
     #[must_use]
     pub fn describe_for(&self, signals: &[String]) -> String {
         let sig = signals
             .iter()
-            .map(|n| (n, self.class_of(n)))
-            .filter(|(_, c)| *c != SignalClass::Zero)
-            .map(|(n, c)| format!("{n}: {c}"))
+            .filter_map(|n| {
+                if self.is_free(n) {
+                    return Some(format!("{n}: free"));
+                }
+                let c = self.class_of(n);
+                (c != SignalClass::Zero).then(|| format!("{n}: {c}"))
+            })
             .collect();
         self.describe_with(sig)
     }

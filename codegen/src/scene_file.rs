@@ -368,21 +368,28 @@ impl Signal {
 
 /// Initial values by output name: `tip_u2 = 0.1` sets the first mode of
 /// the field that carries `tip_u2` linearly ([`linear_field_of`]) so that
-/// the output starts at 0.1.
+/// the output starts at 0.1. A model's free speeds and their angles are
+/// states too: `w3 = 3.0`, `theta3 = 0.5` set them ([`Initial::free`]).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Initial {
     /// `(output name, value)`, in the model's output order; outputs not
     /// named start at zero.
     pub values: Vec<(String, f64)>,
+    /// `(free speed or angle name, value)` for every free speed of the
+    /// model and its angle, in the order of [`DerivedSystem::free_speeds`],
+    /// each speed before its angle; 0 for one `[initial]` does not name.
+    pub free: Vec<(String, f64)>,
 }
 
 impl Initial {
-    /// The initial value of an output (0 if not given).
+    /// The initial value of an output, a free speed or a free angle (0 if
+    /// not given).
     #[must_use]
-    pub fn get(&self, output: &str) -> f64 {
+    pub fn get(&self, name: &str) -> f64 {
         self.values
             .iter()
-            .find(|(k, _)| k == output)
+            .chain(&self.free)
+            .find(|(k, _)| k == name)
             .map_or(0.0, |(_, v)| *v)
     }
 }
@@ -403,7 +410,10 @@ pub struct Solve {
     /// Output interval, s.
     pub output_every: f64,
     /// Wanted outputs by name, in the model's output order (the CSV column
-    /// order).
+    /// order), then the free speeds and angles wanted (`w3`, `theta3`: each
+    /// speed before its angle, in the order of
+    /// [`DerivedSystem::free_speeds`]), each column named by its output.
+    /// Without `solve.outputs`, all of them.
     pub outputs: Vec<String>,
 }
 
@@ -420,8 +430,15 @@ pub struct Scene {
     /// Mode counts.
     pub modes: Modes,
     /// The motion signals the scene gives, by the model's signal names, in
-    /// the model's order; a signal not listed is identically zero.
+    /// the model's order; a signal not listed is identically zero. Never a
+    /// free speed (its value is a state, [`Scene::initial_free`]) nor an
+    /// input ([`Scene::inputs`]).
     pub motion: Vec<(String, Signal)>,
+    /// The profiles of the model's input signals (its applied loads' `T`,
+    /// `F`; the `[inputs]` table) the scene gives, in the order of
+    /// [`DerivedSystem::inputs`]; an input not listed is identically zero.
+    /// [`Scene::signal`] and [`Scene::profiles`] serve them like motion.
+    pub inputs: Vec<(String, Signal)>,
     /// Initial condition.
     pub initial: Initial,
     /// Integration settings.
@@ -495,13 +512,36 @@ impl Scene {
         self.order
     }
 
-    /// The profile of a signal (zero if the scene does not give it).
+    /// The profile of a signal: a motion signal's (`[motion]`) or an
+    /// input's (`[inputs]`); zero if the scene does not give it (and for a
+    /// free speed, whose value is a state: see [`Scene::initial_free`]).
     #[must_use]
     pub fn signal(&self, name: &str) -> Signal {
         self.motion
             .iter()
+            .chain(&self.inputs)
             .find(|(n, _)| n == name)
             .map_or(Signal::Zero, |(_, s)| s.clone())
+    }
+
+    /// Every profile the scene gives, by signal name: [`Scene::motion`]
+    /// then [`Scene::inputs`] (together in the order of the model's
+    /// [`DerivedSystem::signals`], the inputs being appended there). A
+    /// signal not listed is identically zero, so filling a run time's
+    /// motion from this list fills every prescribed signal and input.
+    #[must_use]
+    pub fn profiles(&self) -> Vec<(String, Signal)> {
+        self.motion.iter().chain(&self.inputs).cloned().collect()
+    }
+
+    /// The initial values of all the free speeds and angles of the scene's
+    /// model ([`DerivedSystem::free_speeds`]): `(speed, value)` then
+    /// `(angle, value)` per free speed, in that order (`[("w3", 3.0),
+    /// ("theta3", 0.0)]`), 0 for one the scene's `[initial]` does not name.
+    /// Empty without free speeds. One value: [`Initial::get`].
+    #[must_use]
+    pub fn initial_free(&self) -> Vec<(String, f64)> {
+        self.initial.free.clone()
     }
 
     /// The scene's constants: the beam properties under the shipped models'
@@ -620,18 +660,27 @@ impl Scene {
     /// What the generator's specialization needs to know about the scene:
     /// the class of each signal (zero, constant, constant rate,
     /// time-varying), the wanted outputs and the fields that start nonzero.
+    /// The model's inputs are classed by their `[inputs]` profiles (one
+    /// left out is zero, [`crate::scene::SceneSpec::zero_inputs`]), its
+    /// free speeds are never known ([`crate::scene::SceneSpec::free_speeds`]).
     #[must_use]
     pub fn spec(&self, system: &DerivedSystem) -> crate::scene::SceneSpec {
         use crate::scene::{SceneSpec, SignalClass};
+        let class = |sig: &Signal| match sig {
+            Signal::Zero => SignalClass::Zero,
+            Signal::Constant { value } => SignalClass::Constant(Some(*value)),
+            Signal::Ramp { rate } => SignalClass::ConstantRate(Some(*rate)),
+            _ => SignalClass::TimeVarying,
+        };
         let mut spec = SceneSpec::at_rest(&self.ident());
         for (name, sig) in &self.motion {
-            let class = match sig {
-                Signal::Zero => SignalClass::Zero,
-                Signal::Constant { value } => SignalClass::Constant(Some(*value)),
-                Signal::Ramp { rate } => SignalClass::ConstantRate(Some(*rate)),
-                _ => SignalClass::TimeVarying,
-            };
-            spec = spec.signal(name, class);
+            spec = spec.signal(name, class(sig));
+        }
+        for name in input_names(system) {
+            spec = spec.input(&name, class(&self.signal(&name)));
+        }
+        for (speed, _) in free_names(system) {
+            spec = spec.free_speed(&speed);
         }
         spec.outputs.clone_from(&self.solve.outputs);
         // Unknown keys are reported where the ratios are used
@@ -664,6 +713,8 @@ struct RawScene {
     modes: Spanned<RawModes>,
     #[serde(default)]
     motion: Option<Spanned<RawMotion>>,
+    #[serde(default)]
+    inputs: Option<Spanned<RawMotion>>,
     #[serde(default)]
     initial: Option<RawInitial>,
     solve: Spanned<RawSolve>,
@@ -719,12 +770,13 @@ struct RawSolve {
 }
 
 /// The keys of the top level of a scene.
-const ROOT_KEYS: [&str; 9] = [
+const ROOT_KEYS: [&str; 10] = [
     "model",
     "order",
     "beam",
     "modes",
     "motion",
+    "inputs",
     "initial",
     "solve",
     "constants",
@@ -787,6 +839,42 @@ impl Ctx<'_> {
                 expected.join(", ")
             ),
         )
+    }
+
+    /// Why the signal `name` does not belong in `[table]` (`motion` or
+    /// `inputs`), if it is a free speed or angle (a state), an input given
+    /// in `[motion]` or a prescribed signal given in `[inputs]`.
+    fn not_here(
+        &self,
+        system: &DerivedSystem,
+        table: &str,
+        name: &str,
+        inputs: &[String],
+        free: &[(String, String)],
+    ) -> Option<String> {
+        let model = &system.model;
+        if let Some((w, a)) = free.iter().find(|(w, a)| w == name || a == name) {
+            return Some(if w == name {
+                format!(
+                    "{w} is a free speed of model `{model}` (its value is a state): set its initial value in [initial] instead"
+                )
+            } else {
+                format!(
+                    "{a} is the angle of the free speed {w} of model `{model}` (a state): set its initial value in [initial] instead"
+                )
+            });
+        }
+        match table {
+            "motion" if inputs.iter().any(|i| i == name) => Some(format!(
+                "{name} is an input (an applied load) of model `{model}`: give its profile in [inputs] instead"
+            )),
+            "inputs" if !inputs.iter().any(|i| i == name) && system.signals.iter().any(|s| s == name) => {
+                Some(format!(
+                    "{name} is a prescribed motion signal of model `{model}`, not an input: give its profile in [motion] instead"
+                ))
+            }
+            _ => None,
+        }
     }
 
     fn err(&self, key: &str, span: Range<usize>, message: impl Into<String>) -> SceneError {
@@ -1019,14 +1107,27 @@ impl Ctx<'_> {
         let s = raw.solve.get_ref();
         let t_end = self.positive("solve.t_end", &s.t_end, "end time in s")?;
 
-        // motion: by the model's signal names
+        // motion: by the model's signal names (the prescribed ones: not a
+        // free speed, whose value is a state, nor an input, see [inputs])
+        let inputs = input_names(&system);
+        let free = free_names(&system);
+        let prescribed: Vec<String> = system
+            .signals
+            .iter()
+            .filter(|n| !inputs.contains(n) && !free.iter().any(|(w, _)| w == *n))
+            .cloned()
+            .collect();
         let mut given: Vec<(String, Signal)> = Vec::new();
         if let Some(raw_motion) = &raw.motion {
             for (name, sig) in &raw_motion.get_ref().0 {
-                if !system.signals.contains(name) {
-                    return Err(self.unknown_key("motion", name, sig.span(), &system.signals, ""));
+                let at = self.key_span("motion", name).unwrap_or(sig.span());
+                if let Some(why) = self.not_here(&system, "motion", name, &inputs, &free) {
+                    return Err(self.err(&format!("motion.{name}"), at, why));
                 }
-                given.push((name.clone(), self.signal(name, sig, dir, t_end)?));
+                if !prescribed.contains(name) {
+                    return Err(self.unknown_key("motion", name, sig.span(), &prescribed, ""));
+                }
+                given.push((name.clone(), self.signal("motion", name, sig, dir, t_end)?));
             }
         }
         let motion: Vec<(String, Signal)> = system
@@ -1035,8 +1136,49 @@ impl Ctx<'_> {
             .filter_map(|n| given.iter().find(|(g, _)| g == n).cloned())
             .collect();
 
-        // initial: by output name
-        let mut initial = Initial::default();
+        // inputs: the applied loads' input signals, profiled like motion
+        let mut given: Vec<(String, Signal)> = Vec::new();
+        if let Some(raw_inputs) = &raw.inputs {
+            for (name, sig) in &raw_inputs.get_ref().0 {
+                let at = self.key_span("inputs", name).unwrap_or(sig.span());
+                if let Some(why) = self.not_here(&system, "inputs", name, &inputs, &free) {
+                    return Err(self.err(&format!("inputs.{name}"), at, why));
+                }
+                if !inputs.contains(name) {
+                    if inputs.is_empty() {
+                        return Err(self.err(
+                            &format!("inputs.{name}"),
+                            at,
+                            format!(
+                                "model `{}` has no inputs (its description applies no loads), so [inputs] must be empty",
+                                system.model
+                            ),
+                        ));
+                    }
+                    return Err(self.unknown_key(
+                        "inputs",
+                        name,
+                        sig.span(),
+                        &inputs,
+                        &format!(" (the inputs of model `{}`)", system.model),
+                    ));
+                }
+                given.push((name.clone(), self.signal("inputs", name, sig, dir, t_end)?));
+            }
+        }
+        let input_profiles: Vec<(String, Signal)> = inputs
+            .iter()
+            .filter_map(|n| given.iter().find(|(g, _)| g == n).cloned())
+            .collect();
+
+        // initial: by output name, free speed or free angle
+        let mut initial = Initial {
+            values: Vec::new(),
+            free: free
+                .iter()
+                .flat_map(|(w, a)| [(w.clone(), 0.0), (a.clone(), 0.0)])
+                .collect(),
+        };
         if let Some(ri) = &raw.initial {
             for o in &system.outputs {
                 let Some(v) = ri.0.get(&o.name) else { continue };
@@ -1058,12 +1200,38 @@ impl Ctx<'_> {
                 }
                 initial.values.push((o.name.clone(), value));
             }
-            if let Some((name, v)) =
-                ri.0.iter()
-                    .find(|(n, _)| !system.outputs.iter().any(|o| &&o.name == n))
-            {
-                let names: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
-                return Err(self.unknown_key("initial", name, v.span(), &names, ""));
+            // free speeds and their angles: states, default 0
+            for (speed, angle) in &free {
+                for name in [speed, angle] {
+                    if let Some(v) = ri.0.get(name) {
+                        let value = self.finite(&format!("initial.{name}"), v)?;
+                        if let Some(slot) = initial.free.iter_mut().find(|(n, _)| n == name) {
+                            slot.1 = value;
+                        }
+                    }
+                }
+            }
+            if let Some((name, v)) = ri.0.iter().find(|(n, _)| {
+                !system.outputs.iter().any(|o| &&o.name == n)
+                    && !free.iter().any(|(w, a)| w == *n || a == *n)
+            }) {
+                let mut names: Vec<String> =
+                    system.outputs.iter().map(|o| o.name.clone()).collect();
+                names.extend(free.iter().flat_map(|(w, a)| [w.clone(), a.clone()]));
+                let hint = if inputs.contains(name) {
+                    format!(
+                        " (`{name}` is an input of model `{}`: give its profile in [inputs])",
+                        system.model
+                    )
+                } else if prescribed.contains(name) {
+                    format!(
+                        " (`{name}` is a prescribed signal of model `{}`: give its profile in [motion])",
+                        system.model
+                    )
+                } else {
+                    String::new()
+                };
+                return Err(self.unknown_key("initial", name, v.span(), &names, &hint));
             }
         }
 
@@ -1118,7 +1286,10 @@ impl Ctx<'_> {
             &s.output_every,
             "output interval in s",
         )?;
-        let output_names: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
+        // the model's outputs, then each free speed and its angle
+        let mut output_names: Vec<String> =
+            system.outputs.iter().map(|o| o.name.clone()).collect();
+        output_names.extend(free.iter().flat_map(|(w, a)| [w.clone(), a.clone()]));
         let outputs = match &s.outputs {
             None => output_names.clone(),
             Some(list) => {
@@ -1136,7 +1307,10 @@ impl Ctx<'_> {
                         ));
                     };
                     let fields = fields_of_output(&system, name.get_ref());
-                    if !fields.iter().any(|f| count_of(f) > 0) {
+                    let is_state = free
+                        .iter()
+                        .any(|(w, a)| w == name.get_ref() || a == name.get_ref());
+                    if !is_state && !fields.iter().any(|f| count_of(f) > 0) {
                         let what: Vec<String> = fields
                             .iter()
                             .map(|f| {
@@ -1243,6 +1417,7 @@ impl Ctx<'_> {
             beam,
             modes,
             motion,
+            inputs: input_profiles,
             initial,
             solve: Solve {
                 t_end,
@@ -1256,8 +1431,11 @@ impl Ctx<'_> {
         })
     }
 
+    /// The profile `raw` of the signal `table.name` (`table` is `motion` or
+    /// `inputs`: the same kinds and parameters).
     fn signal(
         &self,
+        table: &str,
         name: &str,
         raw: &Spanned<RawSignal>,
         dir: &Path,
@@ -1265,7 +1443,7 @@ impl Ctx<'_> {
     ) -> Result<Signal, SceneError> {
         let r = raw.get_ref();
         let kind = r.kind.get_ref().as_str();
-        let base = format!("motion.{name}");
+        let base = format!("{table}.{name}");
         let params: [(&str, Option<Range<usize>>); 7] = [
             ("final", r.final_value.as_ref().map(Spanned::span)),
             ("ramp_time", r.ramp_time.as_ref().map(Spanned::span)),
@@ -1400,6 +1578,27 @@ fn counting<'a>(
     counts
         .iter()
         .find(|(k, _)| field_for_key(system, k).is_some_and(|f| f.name == field))
+}
+
+/// The names of a model's input signals (its applied loads' `T`, `F`), in
+/// the order of [`DerivedSystem::inputs`].
+#[must_use]
+pub fn input_names(system: &DerivedSystem) -> Vec<String> {
+    system
+        .inputs
+        .iter()
+        .filter_map(|&i| system.signals.get(usize::from(i)).cloned())
+        .collect()
+}
+
+/// A model's free speeds with their angles, `(speed, angle)` (`("w3",
+/// "theta3")`), in the order of [`DerivedSystem::free_speeds`].
+#[must_use]
+pub fn free_names(system: &DerivedSystem) -> Vec<(String, String)> {
+    kanegen_runtime::ir::free_speed_names(system)
+        .into_iter()
+        .zip(system.free_speeds.iter().map(|f| f.angle.clone()))
+        .collect()
 }
 
 /// The `[modes]` keys of a model, in field order.
