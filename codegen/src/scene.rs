@@ -288,7 +288,7 @@ impl SceneSpec {
     pub fn is_constant_motion(&self) -> bool {
         self.free_speeds.is_empty()
             && std::iter::once(&self.default_signal)
-            .chain(self.signals.values())
+                .chain(self.signals.values())
                 .all(|c| matches!(c, SignalClass::Zero | SignalClass::Constant(_)))
     }
 

@@ -868,7 +868,10 @@ impl Ctx<'_> {
             "motion" if inputs.iter().any(|i| i == name) => Some(format!(
                 "{name} is an input (an applied load) of model `{model}`: give its profile in [inputs] instead"
             )),
-            "inputs" if !inputs.iter().any(|i| i == name) && system.signals.iter().any(|s| s == name) => {
+            "inputs"
+                if !inputs.iter().any(|i| i == name)
+                    && system.signals.iter().any(|s| s == name) =>
+            {
                 Some(format!(
                     "{name} is a prescribed motion signal of model `{model}`, not an input: give its profile in [motion] instead"
                 ))
@@ -1287,8 +1290,7 @@ impl Ctx<'_> {
             "output interval in s",
         )?;
         // the model's outputs, then each free speed and its angle
-        let mut output_names: Vec<String> =
-            system.outputs.iter().map(|o| o.name.clone()).collect();
+        let mut output_names: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
         output_names.extend(free.iter().flat_map(|(w, a)| [w.clone(), a.clone()]));
         let outputs = match &s.outputs {
             None => output_names.clone(),
@@ -1823,6 +1825,388 @@ output_every = 0.1
             "{e}"
         );
         assert!(e.position.is_some());
+    }
+
+    /// A scene of the hub-beam model (free `w3`, angle `theta3`, input
+    /// torque `T`): `motion`, `inputs`, `initial` are the bodies of those
+    /// tables, `solve` extra `[solve]` lines. Line 1 is the `model` line.
+    fn hub_text(motion: &str, inputs: &str, initial: &str, solve: &str) -> String {
+        format!(
+            r#"model = "examples/models/hub-beam.kane"
+[beam]
+length = 10.0
+mass_per_length = 1.2
+ea = 2.8e7
+ei_zz = 1.4e4
+ei_yy = 1.4e4
+[constants]
+R = 0.5
+J = 10.0
+[modes]
+axial = 1
+u2 = 2
+u3 = 0
+[motion]
+{motion}
+[inputs]
+{inputs}
+[initial]
+{initial}
+[solve]
+t_end = 2.0
+output_every = 0.1
+{solve}
+"#
+        )
+    }
+
+    /// The workspace root: hub scenes name the model from there.
+    fn root() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    }
+
+    fn hub(motion: &str, inputs: &str, initial: &str, solve: &str) -> Result<Scene, SceneError> {
+        Scene::parse(
+            &hub_text(motion, inputs, initial, solve),
+            "hub.toml",
+            &root(),
+        )
+    }
+
+    const TORQUE: &str = r#"T = { kind = "constant", value = 63.2 }"#;
+
+    #[test]
+    fn a_hub_scene_gives_inputs_free_initial_values_and_free_outputs() {
+        let s = hub(
+            "",
+            TORQUE,
+            "w3 = 3.0\ntip_u2 = 0.1",
+            r#"outputs = ["theta3", "w3", "tip_u2"]"#,
+        )
+        .unwrap();
+        assert!(s.motion.is_empty());
+        assert_eq!(
+            s.inputs,
+            [("T".to_string(), Signal::Constant { value: 63.2 })]
+        );
+        assert_eq!(s.signal("T"), Signal::Constant { value: 63.2 });
+        // A free speed has no profile: its value is a state.
+        assert_eq!(s.signal("w3"), Signal::Zero);
+        assert_eq!(s.profiles(), s.inputs);
+        assert_eq!(
+            s.initial_free(),
+            [("w3".to_string(), 3.0), ("theta3".to_string(), 0.0)]
+        );
+        assert_eq!(s.initial.get("w3"), 3.0);
+        assert_eq!(s.initial.get("theta3"), 0.0);
+        assert_eq!(s.initial.values, [("tip_u2".to_string(), 0.1)]);
+        // Columns: the model's outputs, then each free speed and its angle.
+        assert_eq!(s.solve.outputs, ["tip_u2", "w3", "theta3"]);
+        assert_eq!(s.constant("J"), Some(10.0));
+
+        // Defaults: an input left out is zero, the states start at zero,
+        // all outputs and states are written.
+        let s = hub("", "", "theta3 = 0.5", "").unwrap();
+        assert!(s.inputs.is_empty());
+        assert_eq!(s.signal("T"), Signal::Zero);
+        assert_eq!(
+            s.initial_free(),
+            [("w3".to_string(), 0.0), ("theta3".to_string(), 0.5)]
+        );
+        assert_eq!(
+            s.solve.outputs,
+            ["tip_u1", "tip_u2", "tip_u3", "w3", "theta3"]
+        );
+
+        // Prescribed signals stay in [motion] beside the inputs.
+        let s = hub(
+            r#"w1 = { kind = "sine", amplitude = 0.1, frequency = 2.0 }"#,
+            r#"T = { kind = "ramp", rate = 5.0 }"#,
+            "",
+            "",
+        )
+        .unwrap();
+        assert_eq!(
+            s.profiles(),
+            [
+                (
+                    "w1".to_string(),
+                    Signal::Sine {
+                        amplitude: 0.1,
+                        frequency: 2.0
+                    }
+                ),
+                ("T".to_string(), Signal::Ramp { rate: 5.0 }),
+            ]
+        );
+
+        // Without free speeds, nothing changes.
+        let plain = Scene::parse(GOOD, "good.toml", Path::new(".")).unwrap();
+        assert!(plain.inputs.is_empty());
+        assert!(plain.initial_free().is_empty());
+    }
+
+    #[test]
+    fn the_spec_knows_zero_inputs_and_never_knows_a_free_speed() {
+        use crate::scene::SignalClass;
+        let s = hub("", TORQUE, "", "").unwrap();
+        let system = s.system().unwrap();
+        let spec = s.spec(&system);
+        assert_eq!(spec.inputs, ["T"]);
+        assert_eq!(spec.free_speeds, ["w3"]);
+        assert_eq!(spec.class_of("T"), SignalClass::Constant(Some(63.2)));
+        // Not in [motion], yet not zero: its value is a state.
+        assert_eq!(spec.class_of("w3"), SignalClass::TimeVarying);
+        assert!(!spec.class_of("w3").is_zero(0) && !spec.class_of("w3").is_zero(1));
+        assert_eq!(spec.class_of("w1"), SignalClass::Zero);
+        assert!(spec.zero_inputs().is_empty());
+        assert!(!spec.is_constant_motion());
+        assert!(
+            spec.describe_for(&system.signals)
+                .starts_with("w3: free, T: constant 63.2;"),
+            "{}",
+            spec.describe_for(&system.signals)
+        );
+
+        // An input left out (or given zero) is known to be zero.
+        for inputs in ["", r#"T = { kind = "zero" }"#] {
+            let s = hub("", inputs, "", "").unwrap();
+            let spec = s.spec(&system);
+            assert_eq!(spec.class_of("T"), SignalClass::Zero, "{inputs}");
+            assert_eq!(spec.zero_inputs(), ["T"], "{inputs}");
+        }
+        // A table or an exported input is time-varying.
+        let s = hub("", r#"T = { kind = "input" }"#, "", "").unwrap();
+        assert_eq!(s.signal("T"), Signal::Input);
+        assert_eq!(s.spec(&system).class_of("T"), SignalClass::TimeVarying);
+    }
+
+    #[test]
+    fn the_shipped_slew_scene_loads() {
+        let s = Scene::load(&root().join("examples/scenes/hub-slew.toml")).unwrap();
+        let Signal::Table { points, .. } = s.signal("T") else {
+            panic!("T is a table: {:?}", s.signal("T"));
+        };
+        assert_eq!(points.first(), Some(&(0.0, 118.25)));
+        assert_eq!(points.last(), Some(&(6.0, 0.0)));
+        let at = |t: f64| {
+            points
+                .iter()
+                .find(|(u, _)| (u - t).abs() < 1e-9)
+                .map(|p| p.1)
+        };
+        assert_eq!(at(1.0), Some(118.25));
+        assert_eq!(at(3.0), Some(-118.25));
+        assert_eq!(at(5.0), Some(0.0));
+        // The rigid slew (J_tot = 473 kg m^2) turns the hub by T0 t1^2 / J_tot.
+        let (r, l, rho, j) = (
+            s.constant("R").unwrap(),
+            s.constant("L").unwrap(),
+            s.constant("rho").unwrap(),
+            s.constant("J").unwrap(),
+        );
+        let j_tot = j + rho * ((r + l).powi(3) - r.powi(3)) / 3.0;
+        assert!((j_tot - 473.0).abs() < 1e-9, "{j_tot}");
+        assert!((118.25 * 2.0f64.powi(2) / j_tot - 1.0).abs() < 1e-12);
+        assert_eq!(s.solve.outputs, ["tip_u2", "w3", "theta3"]);
+        assert_eq!(
+            s.initial_free(),
+            [("w3".to_string(), 0.0), ("theta3".to_string(), 0.0)]
+        );
+        let system = s.system().unwrap();
+        assert_eq!(
+            crate::scene_file::free_names(&system),
+            [("w3".to_string(), "theta3".to_string())]
+        );
+        assert_eq!(input_names(&system), ["T"]);
+    }
+
+    /// The error of `r` as `file:line:col: `key`: message`, checked to be
+    /// located at `key`.
+    fn located(r: Result<Scene, SceneError>, key: &str) -> String {
+        let e = r.expect_err("refused");
+        assert_eq!(e.key.as_deref(), Some(key), "{e}");
+        assert!(e.position.is_some(), "{e}");
+        e.to_string()
+    }
+
+    #[test]
+    fn states_and_inputs_in_the_wrong_table_are_refused_at_the_key() {
+        // The entries of [motion], [inputs] and [initial] are lines 16, 18
+        // and 20 (an empty body is a blank line), `outputs` line 24.
+        let e = located(
+            hub(r#"w3 = { kind = "constant", value = 3.0 }"#, "", "", ""),
+            "motion.w3",
+        );
+        assert_eq!(
+            e,
+            "hub.toml:16:1: `motion.w3`: w3 is a free speed of model `hub_beam` (its value is a state): set its initial value in [initial] instead"
+        );
+        let e = located(
+            hub(r#"theta3 = { kind = "ramp", rate = 1.0 }"#, "", "", ""),
+            "motion.theta3",
+        );
+        assert_eq!(
+            e,
+            "hub.toml:16:1: `motion.theta3`: theta3 is the angle of the free speed w3 of model `hub_beam` (a state): set its initial value in [initial] instead"
+        );
+        let e = located(hub(TORQUE, "", "", ""), "motion.T");
+        assert_eq!(
+            e,
+            "hub.toml:16:1: `motion.T`: T is an input (an applied load) of model `hub_beam`: give its profile in [inputs] instead"
+        );
+        // An unknown motion signal lists the prescribed ones only.
+        let e = located(hub(r#"w4 = { kind = "zero" }"#, "", "", ""), "motion.w4");
+        assert_eq!(
+            e,
+            "hub.toml:16:1: `motion.w4`: unknown key `w4`, expected one of `w1`, `w2`, `v1`, `v2`, `v3`"
+        );
+
+        // [inputs]
+        let e = located(
+            hub("", r#"Q = { kind = "constant", value = 1.0 }"#, "", ""),
+            "inputs.Q",
+        );
+        assert_eq!(
+            e,
+            "hub.toml:18:1: `inputs.Q`: unknown key `Q`, expected one of `T` (the inputs of model `hub_beam`)"
+        );
+        let e = located(
+            hub("", r#"w1 = { kind = "constant", value = 1.0 }"#, "", ""),
+            "inputs.w1",
+        );
+        assert_eq!(
+            e,
+            "hub.toml:18:1: `inputs.w1`: w1 is a prescribed motion signal of model `hub_beam`, not an input: give its profile in [motion] instead"
+        );
+        let e = located(
+            hub("", r#"w3 = { kind = "constant", value = 1.0 }"#, "", ""),
+            "inputs.w3",
+        );
+        assert!(
+            e.starts_with("hub.toml:18:1: `inputs.w3`: w3 is a free speed of model `hub_beam`"),
+            "{e}"
+        );
+        // A model without loads has no inputs.
+        let text = GOOD.replace("[initial]", "[inputs]\nT = { kind = \"zero\" }\n[initial]");
+        let e = located(Scene::parse(&text, "good.toml", Path::new(".")), "inputs.T");
+        assert_eq!(
+            e,
+            "good.toml:16:1: `inputs.T`: model `hdv` has no inputs (its description applies no loads), so [inputs] must be empty"
+        );
+
+        // [initial]
+        let e = located(hub("", "", "omega = 1.0", ""), "initial.omega");
+        assert_eq!(
+            e,
+            "hub.toml:20:1: `initial.omega`: unknown key `omega`, expected one of `tip_u1`, `tip_u2`, `tip_u3`, `w3`, `theta3`"
+        );
+        let e = located(hub("", "", "T = 1.0", ""), "initial.T");
+        assert!(
+            e.ends_with("(`T` is an input of model `hub_beam`: give its profile in [inputs])"),
+            "{e}"
+        );
+        let e = located(hub("", "", "w1 = 1.0", ""), "initial.w1");
+        assert!(
+            e.ends_with(
+                "(`w1` is a prescribed signal of model `hub_beam`: give its profile in [motion])"
+            ),
+            "{e}"
+        );
+        let e = located(hub("", "", "w3 = inf", ""), "initial.w3");
+        assert_eq!(
+            e,
+            "hub.toml:20:6: `initial.w3`: expected a finite number, got inf"
+        );
+        // Without free speeds: the model's outputs only (and the hint).
+        let text = GOOD.replace("tip_u2 = 0.1", "w3 = 3.0");
+        let e = located(
+            Scene::parse(&text, "good.toml", Path::new(".")),
+            "initial.w3",
+        );
+        assert_eq!(
+            e,
+            "good.toml:16:1: `initial.w3`: unknown key `w3`, expected one of `tip_u1`, `tip_u2`, `tip_u3` (`w3` is a prescribed signal of model `hdv`: give its profile in [motion])"
+        );
+
+        // outputs: the free speeds and angles are allowed, others listed
+        let e = located(hub("", "", "", r#"outputs = ["omega"]"#), "solve.outputs");
+        assert_eq!(
+            e,
+            "hub.toml:24:12: `solve.outputs`: unknown output \"omega\", expected one of \"tip_u1\", \"tip_u2\", \"tip_u3\", \"w3\", \"theta3\""
+        );
+        assert_eq!(
+            hub("", "", "", r#"outputs = ["theta3"]"#)
+                .unwrap()
+                .solve
+                .outputs,
+            ["theta3"]
+        );
+    }
+
+    #[test]
+    fn an_input_profile_is_parsed_and_checked_like_motion() {
+        let e = located(hub("", r#"T = { kind = "step" }"#, "", ""), "inputs.T.kind");
+        assert!(
+            e.starts_with("hub.toml:18:14: `inputs.T.kind`: unknown profile kind \"step\", expected one of \"zero\", \"constant\""),
+            "{e}"
+        );
+        let e = located(hub("", r#"T = { kind = "constant" }"#, "", ""), "inputs.T");
+        assert_eq!(
+            e,
+            "hub.toml:18:5: `inputs.T`: missing required key `value` for kind \"constant\" (it takes value)"
+        );
+        let e = located(
+            hub(
+                "",
+                r#"T = { kind = "constant", value = 1.0, rate = 2.0 }"#,
+                "",
+                "",
+            ),
+            "inputs.T.rate",
+        );
+        assert!(
+            e.contains("not a parameter of kind \"constant\" (it takes value)"),
+            "{e}"
+        );
+        let e = located(
+            hub(
+                "",
+                r#"T = { kind = "constant", value = 1.0, extra = 2.0 }"#,
+                "",
+                "",
+            ),
+            "inputs.T.extra",
+        );
+        assert!(
+            e.contains("unknown key `extra`, expected one of `kind`"),
+            "{e}"
+        );
+        let e = located(
+            hub("", r#"T = { kind = "constant", value = nan }"#, "", ""),
+            "inputs.T.value",
+        );
+        assert!(e.ends_with("expected a finite number, got NaN"), "{e}");
+        let e = located(
+            hub(
+                "",
+                r#"T = { kind = "table", file = "missing.csv" }"#,
+                "",
+                "",
+            ),
+            "inputs.T.file",
+        );
+        assert!(e.contains("missing.csv: cannot read the table"), "{e}");
+        // A table shorter than the run.
+        let text = hub_text(
+            "",
+            r#"T = { kind = "table", file = "examples/scenes/hub-slew-torque.csv" }"#,
+            "",
+            "",
+        )
+        .replace("t_end = 2.0", "t_end = 7.0");
+        let e = located(Scene::parse(&text, "hub.toml", &root()), "inputs.T.file");
+        assert!(e.contains("(the scene runs from 0 to t_end = 7 s)"), "{e}");
     }
 
     proptest::proptest! {
