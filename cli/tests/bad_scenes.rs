@@ -98,7 +98,7 @@ fn inventory() {
         ),
         (
             edit("[initial]", "[initials]"),
-            "error: bad.toml:14:2: `initials`: unknown key `initials`, expected one of `model`, `order`, `beam`, `modes`, `motion`, `initial`, `solve`, `constants`, `damping`",
+            "error: bad.toml:14:2: `initials`: unknown key `initials`, expected one of `model`, `order`, `beam`, `modes`, `motion`, `inputs`, `initial`, `solve`, `constants`, `damping`",
         ),
         (
             edit("final = 6.0", "final = 6.0, extra = 1"),

@@ -436,4 +436,39 @@ mod tests {
         assert!(seed_scenes()[1].is_constant_motion());
         assert!(!seed_scenes()[2].is_constant_motion());
     }
+
+    #[test]
+    fn free_speeds_are_never_known_and_left_out_inputs_are_zero() {
+        let names: Vec<String> = ["w1", "w2", "w3", "v1", "v2", "v3", "T", "F"]
+            .iter()
+            .map(|s| (*s).to_string())
+            .collect();
+        let s = SceneSpec::at_rest("hub")
+            .signal("w3", SignalClass::Zero)
+            .free_speed("w3")
+            .input("T", SignalClass::Constant(Some(2.0)))
+            .input("F", SignalClass::Zero);
+        // Whatever the signal map says, a free speed's value is a state.
+        assert_eq!(s.class_of("w3"), SignalClass::TimeVarying);
+        assert!(s.is_free("w3") && !s.is_free("w1"));
+        assert_eq!(s.inputs, ["T", "F"]);
+        assert_eq!(s.zero_inputs(), ["F"]);
+        assert_eq!(s.class_of("T"), SignalClass::Constant(Some(2.0)));
+        assert!(!s.is_constant_motion());
+        assert_eq!(
+            s.describe_for(&names),
+            "w3: free, T: constant 2.0; outputs: all; at rest"
+        );
+        assert_eq!(
+            s.describe(),
+            "T: constant 2.0, w3: free; outputs: all; at rest"
+        );
+        // Declaring twice keeps one entry.
+        let s = s.free_speed("w3").input("T", SignalClass::Zero);
+        assert_eq!(s.free_speeds, ["w3"]);
+        assert_eq!(s.zero_inputs(), ["T", "F"]);
+        // Nothing changes without them.
+        assert!(SceneSpec::at_rest("x").inputs.is_empty());
+        assert!(SceneSpec::full().free_speeds.is_empty());
+    }
 }

@@ -2212,6 +2212,81 @@ output_every = 0.1
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig { cases: 64, ..Default::default() })]
 
+        /// Any signal-like name in `[motion]`, `[inputs]` or `[initial]` of
+        /// the hub model: accepted exactly where it belongs (a prescribed
+        /// signal in `[motion]`, the input `T` in `[inputs]`, an output, the
+        /// free speed `w3` or its angle `theta3` in `[initial]`), with a
+        /// finite value; otherwise a located error at `TABLE.NAME` (or
+        /// deeper, `TABLE.NAME.value` for a bad number). Never a panic.
+        #[test]
+        fn any_name_in_motion_inputs_or_initial_is_accepted_or_located(
+            table in proptest::sample::select(vec!["motion", "inputs", "initial"]),
+            name in proptest::sample::select(vec!["w1", "v3", "w3", "theta3", "T", "Q", "tip_u2", "u2"]),
+            v in proptest::prop_oneof![
+                -100.0f64..100.0,
+                proptest::strategy::Just(f64::NAN),
+                proptest::strategy::Just(f64::INFINITY),
+            ],
+        ) {
+            let value = if v.is_nan() { "nan".to_string() } else if v.is_infinite() {
+                "inf".to_string()
+            } else { format!("{v:?}") };
+            let entry = if table == "initial" {
+                format!("{name} = {value}")
+            } else {
+                format!("{name} = {{ kind = \"constant\", value = {value} }}")
+            };
+            let r = match table {
+                "motion" => hub(&entry, "", "", ""),
+                "inputs" => hub("", &entry, "", ""),
+                _ => hub("", "", &entry, ""),
+            };
+            let belongs = match table {
+                "motion" => matches!(name, "w1" | "v3"),
+                "inputs" => name == "T",
+                _ => matches!(name, "w3" | "theta3" | "tip_u2"),
+            };
+            let good = belongs && v.is_finite();
+            match r {
+                Ok(s) => {
+                    proptest::prop_assert!(good, "accepted [{table}] {entry}");
+                    if table == "initial" {
+                        proptest::prop_assert_eq!(s.initial.get(name), v);
+                    } else {
+                        proptest::prop_assert_eq!(s.signal(name), Signal::Constant { value: v });
+                        let spec = s.spec(&s.system().unwrap());
+                        proptest::prop_assert_eq!(
+                            spec.class_of(name),
+                            crate::scene::SignalClass::Constant(Some(v))
+                        );
+                    }
+                    proptest::prop_assert_eq!(
+                        s.initial_free().len(), 2, "w3 and theta3 always have a value"
+                    );
+                }
+                Err(e) => {
+                    proptest::prop_assert!(!good, "refused [{table}] {entry}: {e}");
+                    let want = format!("{table}.{name}");
+                    let key = e.key.clone().unwrap_or_default();
+                    proptest::prop_assert!(
+                        key == want || key.starts_with(&format!("{want}.")),
+                        "{}", e
+                    );
+                    proptest::prop_assert!(e.position.is_some(), "{}", e);
+                    proptest::prop_assert!(e.to_string().starts_with("hub.toml:"), "{}", e);
+                    if !belongs {
+                        // Where it belongs, or what is allowed, is named.
+                        let m = &e.message;
+                        proptest::prop_assert!(
+                            m.contains("[initial]") || m.contains("[inputs]")
+                                || m.contains("[motion]") || m.contains("expected one of"),
+                            "{}", e
+                        );
+                    }
+                }
+            }
+        }
+
         /// Any key and number in `[damping]`: accepted exactly when the key
         /// names a field with modes and the ratio is finite in `[0, 1)`;
         /// otherwise a located error at `damping.KEY`. Never a panic.
