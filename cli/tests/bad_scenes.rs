@@ -273,3 +273,86 @@ fn a_bad_table_names_its_line() {
         "error: bad.toml:13:31: `motion.v2.file`: rough.csv: motion table line 4: time 1 does not exceed the previous time 1; times must strictly increase"
     );
 }
+
+/// A scene of the hub-beam model (issue 14: `w3` free with angle `theta3`,
+/// the input torque `T`), the model named by its absolute path.
+fn hub_scene() -> String {
+    let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/models/hub-beam.kane");
+    format!(
+        r#"model = "{}"
+[beam]
+length = 10.0
+mass_per_length = 1.2
+ea = 2.8e7
+ei_zz = 1.4e4
+ei_yy = 1.4e4
+[constants]
+R = 0.5
+J = 10.0
+[modes]
+axial = 0
+u2 = 2
+u3 = 0
+[inputs]
+T = {{ kind = "constant", value = 63.2 }}
+[initial]
+w3 = 3.0
+[solve]
+t_end = 0.5
+output_every = 0.1
+"#,
+        model.display()
+    )
+}
+
+#[test]
+fn free_speeds_and_inputs_inventory() {
+    let hub = hub_scene();
+    let edit = |from: &str, to: &str| {
+        assert!(hub.contains(from), "{from}");
+        hub.replacen(from, to, 1)
+    };
+    let cases: Vec<(String, &str)> = vec![
+        (
+            edit(
+                "[inputs]",
+                "[motion]\nw3 = { kind = \"constant\", value = 3.0 }\n[inputs]",
+            ),
+            "error: bad.toml:16:1: `motion.w3`: w3 is a free speed of model `hub_beam` (its value is a state): set its initial value in [initial] instead",
+        ),
+        (
+            edit(
+                "[inputs]",
+                "[motion]\nT = { kind = \"constant\", value = 3.0 }\n[inputs]",
+            ),
+            "error: bad.toml:16:1: `motion.T`: T is an input (an applied load) of model `hub_beam`: give its profile in [inputs] instead",
+        ),
+        (
+            edit("T = {", "Q = {"),
+            "error: bad.toml:16:1: `inputs.Q`: unknown key `Q`, expected one of `T` (the inputs of model `hub_beam`)",
+        ),
+        (
+            edit("w3 = 3.0", "omega = 3.0"),
+            "error: bad.toml:18:1: `initial.omega`: unknown key `omega`, expected one of `tip_u1`, `tip_u2`, `tip_u3`, `w3`, `theta3`",
+        ),
+        (
+            edit(
+                "output_every = 0.1",
+                "output_every = 0.1\noutputs = [\"w4\"]",
+            ),
+            "error: bad.toml:22:12: `solve.outputs`: unknown output \"w4\", expected one of \"tip_u1\", \"tip_u2\", \"tip_u3\", \"w3\", \"theta3\"",
+        ),
+        (
+            edit("value = 63.2", "rate = 63.2"),
+            "error: bad.toml:16:33: `inputs.T.rate`: not a parameter of kind \"constant\" (it takes value)",
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (text, expected) in &cases {
+        let got = first_error_line(text);
+        if got != *expected {
+            failures.push(format!("expected: {expected}\n     got: {got}"));
+        }
+    }
+    assert!(failures.is_empty(), "\n{}", failures.join("\n"));
+}

@@ -58,6 +58,49 @@
 //! value, or one the model's description is not accurate enough for (its
 //! `accurate_to order` item), is an error at the key.
 //!
+//! # Free speeds and inputs (issue 14)
+//!
+//! A model with free rigid speeds and applied loads
+//! (`examples/models/hub-beam.kane`: `w3` free with angle `theta3`, the
+//! input torque `T`; [`DerivedSystem::free_speeds`],
+//! [`DerivedSystem::inputs`]) extends the format:
+//!
+//! ```toml
+//! model = "../models/hub-beam.kane"
+//! [constants]
+//! R = 0.5
+//! J = 10.0
+//! [inputs]                      # each applied load's input signal; one left out is zero
+//! T = { kind = "constant", value = 63.2 }
+//! [initial]
+//! w3 = 3.0                      # a free speed's initial value (default 0)
+//! theta3 = 0.0                  # its angle's (default 0)
+//! tip_u2 = 0.1                  # outputs as before
+//! [solve]
+//! outputs = ["tip_u2", "w3", "theta3"]
+//! ```
+//!
+//! - `[inputs]` takes the profiles of `[motion]` (the same kinds and
+//!   parameters, a `table` included; [`PROFILE_KINDS`]), by the model's
+//!   input names: [`Scene::inputs`], served with the motion by
+//!   [`Scene::signal`] and [`Scene::profiles`].
+//! - `[initial]` also takes each free speed and its angle:
+//!   [`Initial::free`], [`Scene::initial_free`].
+//! - `solve.outputs` may also name them; their columns follow the model's
+//!   outputs (each speed before its angle), and without `solve.outputs`
+//!   every output, speed and angle is written.
+//! - A free speed or angle in `[motion]` or `[inputs]` is an error at the key
+//!   (its value is a state: "set its initial value in `[initial]` instead"),
+//!   as is an input in `[motion]` (pointing to `[inputs]`), a prescribed
+//!   signal in `[inputs]` (pointing to `[motion]`), a name in `[inputs]`
+//!   that is not an input (listing the model's inputs) and a name in
+//!   `[initial]` that is neither an output nor a free speed or angle
+//!   (listing them).
+//!
+//! For specialization ([`Scene::spec`]) an input left out is zero
+//! ([`crate::scene::SceneSpec::zero_inputs`]) and a free speed is never
+//! known ([`crate::scene::SceneSpec::free_speeds`]).
+//!
 //! Every problem is reported as a [`SceneError`] naming the file, the line
 //! and column, the dotted key and what was expected.
 
