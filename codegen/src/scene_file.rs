@@ -58,6 +58,49 @@
 //! value, or one the model's description is not accurate enough for (its
 //! `accurate_to order` item), is an error at the key.
 //!
+//! # Free speeds and inputs (issue 14)
+//!
+//! A model with free rigid speeds and applied loads
+//! (`examples/models/hub-beam.kane`: `w3` free with angle `theta3`, the
+//! input torque `T`; [`DerivedSystem::free_speeds`],
+//! [`DerivedSystem::inputs`]) extends the format:
+//!
+//! ```toml
+//! model = "../models/hub-beam.kane"
+//! [constants]
+//! R = 0.5
+//! J = 10.0
+//! [inputs]                      # each applied load's input signal; one left out is zero
+//! T = { kind = "constant", value = 63.2 }
+//! [initial]
+//! w3 = 3.0                      # a free speed's initial value (default 0)
+//! theta3 = 0.0                  # its angle's (default 0)
+//! tip_u2 = 0.1                  # outputs as before
+//! [solve]
+//! outputs = ["tip_u2", "w3", "theta3"]
+//! ```
+//!
+//! - `[inputs]` takes the profiles of `[motion]` (the same kinds and
+//!   parameters, a `table` included; [`PROFILE_KINDS`]), by the model's
+//!   input names: [`Scene::inputs`], served with the motion by
+//!   [`Scene::signal`] and [`Scene::profiles`].
+//! - `[initial]` also takes each free speed and its angle:
+//!   [`Initial::free`], [`Scene::initial_free`].
+//! - `solve.outputs` may also name them; their columns follow the model's
+//!   outputs (each speed before its angle), and without `solve.outputs`
+//!   every output, speed and angle is written.
+//! - A free speed or angle in `[motion]` or `[inputs]` is an error at the key
+//!   (its value is a state: "set its initial value in `[initial]` instead"),
+//!   as is an input in `[motion]` (pointing to `[inputs]`), a prescribed
+//!   signal in `[inputs]` (pointing to `[motion]`), a name in `[inputs]`
+//!   that is not an input (listing the model's inputs) and a name in
+//!   `[initial]` that is neither an output nor a free speed or angle
+//!   (listing them).
+//!
+//! For specialization ([`Scene::spec`]) an input left out is zero
+//! ([`crate::scene::SceneSpec::zero_inputs`]) and a free speed is never
+//! known ([`crate::scene::SceneSpec::free_speeds`]).
+//!
 //! Every problem is reported as a [`SceneError`] naming the file, the line
 //! and column, the dotted key and what was expected.
 
@@ -368,21 +411,28 @@ impl Signal {
 
 /// Initial values by output name: `tip_u2 = 0.1` sets the first mode of
 /// the field that carries `tip_u2` linearly ([`linear_field_of`]) so that
-/// the output starts at 0.1.
+/// the output starts at 0.1. A model's free speeds and their angles are
+/// states too: `w3 = 3.0`, `theta3 = 0.5` set them ([`Initial::free`]).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Initial {
     /// `(output name, value)`, in the model's output order; outputs not
     /// named start at zero.
     pub values: Vec<(String, f64)>,
+    /// `(free speed or angle name, value)` for every free speed of the
+    /// model and its angle, in the order of [`DerivedSystem::free_speeds`],
+    /// each speed before its angle; 0 for one `[initial]` does not name.
+    pub free: Vec<(String, f64)>,
 }
 
 impl Initial {
-    /// The initial value of an output (0 if not given).
+    /// The initial value of an output, a free speed or a free angle (0 if
+    /// not given).
     #[must_use]
-    pub fn get(&self, output: &str) -> f64 {
+    pub fn get(&self, name: &str) -> f64 {
         self.values
             .iter()
-            .find(|(k, _)| k == output)
+            .chain(&self.free)
+            .find(|(k, _)| k == name)
             .map_or(0.0, |(_, v)| *v)
     }
 }
@@ -403,7 +453,10 @@ pub struct Solve {
     /// Output interval, s.
     pub output_every: f64,
     /// Wanted outputs by name, in the model's output order (the CSV column
-    /// order).
+    /// order), then the free speeds and angles wanted (`w3`, `theta3`: each
+    /// speed before its angle, in the order of
+    /// [`DerivedSystem::free_speeds`]), each column named by its output.
+    /// Without `solve.outputs`, all of them.
     pub outputs: Vec<String>,
 }
 
@@ -420,8 +473,15 @@ pub struct Scene {
     /// Mode counts.
     pub modes: Modes,
     /// The motion signals the scene gives, by the model's signal names, in
-    /// the model's order; a signal not listed is identically zero.
+    /// the model's order; a signal not listed is identically zero. Never a
+    /// free speed (its value is a state, [`Scene::initial_free`]) nor an
+    /// input ([`Scene::inputs`]).
     pub motion: Vec<(String, Signal)>,
+    /// The profiles of the model's input signals (its applied loads' `T`,
+    /// `F`; the `[inputs]` table) the scene gives, in the order of
+    /// [`DerivedSystem::inputs`]; an input not listed is identically zero.
+    /// [`Scene::signal`] and [`Scene::profiles`] serve them like motion.
+    pub inputs: Vec<(String, Signal)>,
     /// Initial condition.
     pub initial: Initial,
     /// Integration settings.
@@ -495,13 +555,36 @@ impl Scene {
         self.order
     }
 
-    /// The profile of a signal (zero if the scene does not give it).
+    /// The profile of a signal: a motion signal's (`[motion]`) or an
+    /// input's (`[inputs]`); zero if the scene does not give it (and for a
+    /// free speed, whose value is a state: see [`Scene::initial_free`]).
     #[must_use]
     pub fn signal(&self, name: &str) -> Signal {
         self.motion
             .iter()
+            .chain(&self.inputs)
             .find(|(n, _)| n == name)
             .map_or(Signal::Zero, |(_, s)| s.clone())
+    }
+
+    /// Every profile the scene gives, by signal name: [`Scene::motion`]
+    /// then [`Scene::inputs`] (together in the order of the model's
+    /// [`DerivedSystem::signals`], the inputs being appended there). A
+    /// signal not listed is identically zero, so filling a run time's
+    /// motion from this list fills every prescribed signal and input.
+    #[must_use]
+    pub fn profiles(&self) -> Vec<(String, Signal)> {
+        self.motion.iter().chain(&self.inputs).cloned().collect()
+    }
+
+    /// The initial values of all the free speeds and angles of the scene's
+    /// model ([`DerivedSystem::free_speeds`]): `(speed, value)` then
+    /// `(angle, value)` per free speed, in that order (`[("w3", 3.0),
+    /// ("theta3", 0.0)]`), 0 for one the scene's `[initial]` does not name.
+    /// Empty without free speeds. One value: [`Initial::get`].
+    #[must_use]
+    pub fn initial_free(&self) -> Vec<(String, f64)> {
+        self.initial.free.clone()
     }
 
     /// The scene's constants: the beam properties under the shipped models'
@@ -620,18 +703,27 @@ impl Scene {
     /// What the generator's specialization needs to know about the scene:
     /// the class of each signal (zero, constant, constant rate,
     /// time-varying), the wanted outputs and the fields that start nonzero.
+    /// The model's inputs are classed by their `[inputs]` profiles (one
+    /// left out is zero, [`crate::scene::SceneSpec::zero_inputs`]), its
+    /// free speeds are never known ([`crate::scene::SceneSpec::free_speeds`]).
     #[must_use]
     pub fn spec(&self, system: &DerivedSystem) -> crate::scene::SceneSpec {
         use crate::scene::{SceneSpec, SignalClass};
+        let class = |sig: &Signal| match sig {
+            Signal::Zero => SignalClass::Zero,
+            Signal::Constant { value } => SignalClass::Constant(Some(*value)),
+            Signal::Ramp { rate } => SignalClass::ConstantRate(Some(*rate)),
+            _ => SignalClass::TimeVarying,
+        };
         let mut spec = SceneSpec::at_rest(&self.ident());
         for (name, sig) in &self.motion {
-            let class = match sig {
-                Signal::Zero => SignalClass::Zero,
-                Signal::Constant { value } => SignalClass::Constant(Some(*value)),
-                Signal::Ramp { rate } => SignalClass::ConstantRate(Some(*rate)),
-                _ => SignalClass::TimeVarying,
-            };
-            spec = spec.signal(name, class);
+            spec = spec.signal(name, class(sig));
+        }
+        for name in input_names(system) {
+            spec = spec.input(&name, class(&self.signal(&name)));
+        }
+        for (speed, _) in free_names(system) {
+            spec = spec.free_speed(&speed);
         }
         spec.outputs.clone_from(&self.solve.outputs);
         // Unknown keys are reported where the ratios are used
@@ -664,6 +756,8 @@ struct RawScene {
     modes: Spanned<RawModes>,
     #[serde(default)]
     motion: Option<Spanned<RawMotion>>,
+    #[serde(default)]
+    inputs: Option<Spanned<RawMotion>>,
     #[serde(default)]
     initial: Option<RawInitial>,
     solve: Spanned<RawSolve>,
@@ -719,12 +813,13 @@ struct RawSolve {
 }
 
 /// The keys of the top level of a scene.
-const ROOT_KEYS: [&str; 9] = [
+const ROOT_KEYS: [&str; 10] = [
     "model",
     "order",
     "beam",
     "modes",
     "motion",
+    "inputs",
     "initial",
     "solve",
     "constants",
@@ -787,6 +882,45 @@ impl Ctx<'_> {
                 expected.join(", ")
             ),
         )
+    }
+
+    /// Why the signal `name` does not belong in `[table]` (`motion` or
+    /// `inputs`), if it is a free speed or angle (a state), an input given
+    /// in `[motion]` or a prescribed signal given in `[inputs]`.
+    fn not_here(
+        &self,
+        system: &DerivedSystem,
+        table: &str,
+        name: &str,
+        inputs: &[String],
+        free: &[(String, String)],
+    ) -> Option<String> {
+        let model = &system.model;
+        if let Some((w, a)) = free.iter().find(|(w, a)| w == name || a == name) {
+            return Some(if w == name {
+                format!(
+                    "{w} is a free speed of model `{model}` (its value is a state): set its initial value in [initial] instead"
+                )
+            } else {
+                format!(
+                    "{a} is the angle of the free speed {w} of model `{model}` (a state): set its initial value in [initial] instead"
+                )
+            });
+        }
+        match table {
+            "motion" if inputs.iter().any(|i| i == name) => Some(format!(
+                "{name} is an input (an applied load) of model `{model}`: give its profile in [inputs] instead"
+            )),
+            "inputs"
+                if !inputs.iter().any(|i| i == name)
+                    && system.signals.iter().any(|s| s == name) =>
+            {
+                Some(format!(
+                    "{name} is a prescribed motion signal of model `{model}`, not an input: give its profile in [motion] instead"
+                ))
+            }
+            _ => None,
+        }
     }
 
     fn err(&self, key: &str, span: Range<usize>, message: impl Into<String>) -> SceneError {
@@ -1019,14 +1153,27 @@ impl Ctx<'_> {
         let s = raw.solve.get_ref();
         let t_end = self.positive("solve.t_end", &s.t_end, "end time in s")?;
 
-        // motion: by the model's signal names
+        // motion: by the model's signal names (the prescribed ones: not a
+        // free speed, whose value is a state, nor an input, see [inputs])
+        let inputs = input_names(&system);
+        let free = free_names(&system);
+        let prescribed: Vec<String> = system
+            .signals
+            .iter()
+            .filter(|n| !inputs.contains(n) && !free.iter().any(|(w, _)| w == *n))
+            .cloned()
+            .collect();
         let mut given: Vec<(String, Signal)> = Vec::new();
         if let Some(raw_motion) = &raw.motion {
             for (name, sig) in &raw_motion.get_ref().0 {
-                if !system.signals.contains(name) {
-                    return Err(self.unknown_key("motion", name, sig.span(), &system.signals, ""));
+                let at = self.key_span("motion", name).unwrap_or(sig.span());
+                if let Some(why) = self.not_here(&system, "motion", name, &inputs, &free) {
+                    return Err(self.err(&format!("motion.{name}"), at, why));
                 }
-                given.push((name.clone(), self.signal(name, sig, dir, t_end)?));
+                if !prescribed.contains(name) {
+                    return Err(self.unknown_key("motion", name, sig.span(), &prescribed, ""));
+                }
+                given.push((name.clone(), self.signal("motion", name, sig, dir, t_end)?));
             }
         }
         let motion: Vec<(String, Signal)> = system
@@ -1035,8 +1182,49 @@ impl Ctx<'_> {
             .filter_map(|n| given.iter().find(|(g, _)| g == n).cloned())
             .collect();
 
-        // initial: by output name
-        let mut initial = Initial::default();
+        // inputs: the applied loads' input signals, profiled like motion
+        let mut given: Vec<(String, Signal)> = Vec::new();
+        if let Some(raw_inputs) = &raw.inputs {
+            for (name, sig) in &raw_inputs.get_ref().0 {
+                let at = self.key_span("inputs", name).unwrap_or(sig.span());
+                if let Some(why) = self.not_here(&system, "inputs", name, &inputs, &free) {
+                    return Err(self.err(&format!("inputs.{name}"), at, why));
+                }
+                if !inputs.contains(name) {
+                    if inputs.is_empty() {
+                        return Err(self.err(
+                            &format!("inputs.{name}"),
+                            at,
+                            format!(
+                                "model `{}` has no inputs (its description applies no loads), so [inputs] must be empty",
+                                system.model
+                            ),
+                        ));
+                    }
+                    return Err(self.unknown_key(
+                        "inputs",
+                        name,
+                        sig.span(),
+                        &inputs,
+                        &format!(" (the inputs of model `{}`)", system.model),
+                    ));
+                }
+                given.push((name.clone(), self.signal("inputs", name, sig, dir, t_end)?));
+            }
+        }
+        let input_profiles: Vec<(String, Signal)> = inputs
+            .iter()
+            .filter_map(|n| given.iter().find(|(g, _)| g == n).cloned())
+            .collect();
+
+        // initial: by output name, free speed or free angle
+        let mut initial = Initial {
+            values: Vec::new(),
+            free: free
+                .iter()
+                .flat_map(|(w, a)| [(w.clone(), 0.0), (a.clone(), 0.0)])
+                .collect(),
+        };
         if let Some(ri) = &raw.initial {
             for o in &system.outputs {
                 let Some(v) = ri.0.get(&o.name) else { continue };
@@ -1058,12 +1246,38 @@ impl Ctx<'_> {
                 }
                 initial.values.push((o.name.clone(), value));
             }
-            if let Some((name, v)) =
-                ri.0.iter()
-                    .find(|(n, _)| !system.outputs.iter().any(|o| &&o.name == n))
-            {
-                let names: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
-                return Err(self.unknown_key("initial", name, v.span(), &names, ""));
+            // free speeds and their angles: states, default 0
+            for (speed, angle) in &free {
+                for name in [speed, angle] {
+                    if let Some(v) = ri.0.get(name) {
+                        let value = self.finite(&format!("initial.{name}"), v)?;
+                        if let Some(slot) = initial.free.iter_mut().find(|(n, _)| n == name) {
+                            slot.1 = value;
+                        }
+                    }
+                }
+            }
+            if let Some((name, v)) = ri.0.iter().find(|(n, _)| {
+                !system.outputs.iter().any(|o| &&o.name == n)
+                    && !free.iter().any(|(w, a)| w == *n || a == *n)
+            }) {
+                let mut names: Vec<String> =
+                    system.outputs.iter().map(|o| o.name.clone()).collect();
+                names.extend(free.iter().flat_map(|(w, a)| [w.clone(), a.clone()]));
+                let hint = if inputs.contains(name) {
+                    format!(
+                        " (`{name}` is an input of model `{}`: give its profile in [inputs])",
+                        system.model
+                    )
+                } else if prescribed.contains(name) {
+                    format!(
+                        " (`{name}` is a prescribed signal of model `{}`: give its profile in [motion])",
+                        system.model
+                    )
+                } else {
+                    String::new()
+                };
+                return Err(self.unknown_key("initial", name, v.span(), &names, &hint));
             }
         }
 
@@ -1118,7 +1332,9 @@ impl Ctx<'_> {
             &s.output_every,
             "output interval in s",
         )?;
-        let output_names: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
+        // the model's outputs, then each free speed and its angle
+        let mut output_names: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
+        output_names.extend(free.iter().flat_map(|(w, a)| [w.clone(), a.clone()]));
         let outputs = match &s.outputs {
             None => output_names.clone(),
             Some(list) => {
@@ -1136,7 +1352,10 @@ impl Ctx<'_> {
                         ));
                     };
                     let fields = fields_of_output(&system, name.get_ref());
-                    if !fields.iter().any(|f| count_of(f) > 0) {
+                    let is_state = free
+                        .iter()
+                        .any(|(w, a)| w == name.get_ref() || a == name.get_ref());
+                    if !is_state && !fields.iter().any(|f| count_of(f) > 0) {
                         let what: Vec<String> = fields
                             .iter()
                             .map(|f| {
@@ -1243,6 +1462,7 @@ impl Ctx<'_> {
             beam,
             modes,
             motion,
+            inputs: input_profiles,
             initial,
             solve: Solve {
                 t_end,
@@ -1256,8 +1476,11 @@ impl Ctx<'_> {
         })
     }
 
+    /// The profile `raw` of the signal `table.name` (`table` is `motion` or
+    /// `inputs`: the same kinds and parameters).
     fn signal(
         &self,
+        table: &str,
         name: &str,
         raw: &Spanned<RawSignal>,
         dir: &Path,
@@ -1265,7 +1488,7 @@ impl Ctx<'_> {
     ) -> Result<Signal, SceneError> {
         let r = raw.get_ref();
         let kind = r.kind.get_ref().as_str();
-        let base = format!("motion.{name}");
+        let base = format!("{table}.{name}");
         let params: [(&str, Option<Range<usize>>); 7] = [
             ("final", r.final_value.as_ref().map(Spanned::span)),
             ("ramp_time", r.ramp_time.as_ref().map(Spanned::span)),
@@ -1400,6 +1623,27 @@ fn counting<'a>(
     counts
         .iter()
         .find(|(k, _)| field_for_key(system, k).is_some_and(|f| f.name == field))
+}
+
+/// The names of a model's input signals (its applied loads' `T`, `F`), in
+/// the order of [`DerivedSystem::inputs`].
+#[must_use]
+pub fn input_names(system: &DerivedSystem) -> Vec<String> {
+    system
+        .inputs
+        .iter()
+        .filter_map(|&i| system.signals.get(usize::from(i)).cloned())
+        .collect()
+}
+
+/// A model's free speeds with their angles, `(speed, angle)` (`("w3",
+/// "theta3")`), in the order of [`DerivedSystem::free_speeds`].
+#[must_use]
+pub fn free_names(system: &DerivedSystem) -> Vec<(String, String)> {
+    kanegen_runtime::ir::free_speed_names(system)
+        .into_iter()
+        .zip(system.free_speeds.iter().map(|f| f.angle.clone()))
+        .collect()
 }
 
 /// The `[modes]` keys of a model, in field order.
@@ -1626,8 +1870,465 @@ output_every = 0.1
         assert!(e.position.is_some());
     }
 
+    /// A scene of the hub-beam model (free `w3`, angle `theta3`, input
+    /// torque `T`): `motion`, `inputs`, `initial` are the bodies of those
+    /// tables, `solve` extra `[solve]` lines. Line 1 is the `model` line.
+    fn hub_text(motion: &str, inputs: &str, initial: &str, solve: &str) -> String {
+        format!(
+            r#"model = "examples/models/hub-beam.kane"
+[beam]
+length = 10.0
+mass_per_length = 1.2
+ea = 2.8e7
+ei_zz = 1.4e4
+ei_yy = 1.4e4
+[constants]
+R = 0.5
+J = 10.0
+[modes]
+axial = 1
+u2 = 2
+u3 = 0
+[motion]
+{motion}
+[inputs]
+{inputs}
+[initial]
+{initial}
+[solve]
+t_end = 2.0
+output_every = 0.1
+{solve}
+"#
+        )
+    }
+
+    /// The workspace root: hub scenes name the model from there.
+    fn root() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    }
+
+    fn hub(motion: &str, inputs: &str, initial: &str, solve: &str) -> Result<Scene, SceneError> {
+        Scene::parse(
+            &hub_text(motion, inputs, initial, solve),
+            "hub.toml",
+            &root(),
+        )
+    }
+
+    const TORQUE: &str = r#"T = { kind = "constant", value = 63.2 }"#;
+
+    #[test]
+    fn a_hub_scene_gives_inputs_free_initial_values_and_free_outputs() {
+        let s = hub(
+            "",
+            TORQUE,
+            "w3 = 3.0\ntip_u2 = 0.1",
+            r#"outputs = ["theta3", "w3", "tip_u2"]"#,
+        )
+        .unwrap();
+        assert!(s.motion.is_empty());
+        assert_eq!(
+            s.inputs,
+            [("T".to_string(), Signal::Constant { value: 63.2 })]
+        );
+        assert_eq!(s.signal("T"), Signal::Constant { value: 63.2 });
+        // A free speed has no profile: its value is a state.
+        assert_eq!(s.signal("w3"), Signal::Zero);
+        assert_eq!(s.profiles(), s.inputs);
+        assert_eq!(
+            s.initial_free(),
+            [("w3".to_string(), 3.0), ("theta3".to_string(), 0.0)]
+        );
+        assert_eq!(s.initial.get("w3"), 3.0);
+        assert_eq!(s.initial.get("theta3"), 0.0);
+        assert_eq!(s.initial.values, [("tip_u2".to_string(), 0.1)]);
+        // Columns: the model's outputs, then each free speed and its angle.
+        assert_eq!(s.solve.outputs, ["tip_u2", "w3", "theta3"]);
+        assert_eq!(s.constant("J"), Some(10.0));
+
+        // Defaults: an input left out is zero, the states start at zero,
+        // all outputs and states are written.
+        let s = hub("", "", "theta3 = 0.5", "").unwrap();
+        assert!(s.inputs.is_empty());
+        assert_eq!(s.signal("T"), Signal::Zero);
+        assert_eq!(
+            s.initial_free(),
+            [("w3".to_string(), 0.0), ("theta3".to_string(), 0.5)]
+        );
+        assert_eq!(
+            s.solve.outputs,
+            ["tip_u1", "tip_u2", "tip_u3", "w3", "theta3"]
+        );
+
+        // Prescribed signals stay in [motion] beside the inputs.
+        let s = hub(
+            r#"w1 = { kind = "sine", amplitude = 0.1, frequency = 2.0 }"#,
+            r#"T = { kind = "ramp", rate = 5.0 }"#,
+            "",
+            "",
+        )
+        .unwrap();
+        assert_eq!(
+            s.profiles(),
+            [
+                (
+                    "w1".to_string(),
+                    Signal::Sine {
+                        amplitude: 0.1,
+                        frequency: 2.0
+                    }
+                ),
+                ("T".to_string(), Signal::Ramp { rate: 5.0 }),
+            ]
+        );
+
+        // Without free speeds, nothing changes.
+        let plain = Scene::parse(GOOD, "good.toml", Path::new(".")).unwrap();
+        assert!(plain.inputs.is_empty());
+        assert!(plain.initial_free().is_empty());
+    }
+
+    #[test]
+    fn the_spec_knows_zero_inputs_and_never_knows_a_free_speed() {
+        use crate::scene::SignalClass;
+        let s = hub("", TORQUE, "", "").unwrap();
+        let system = s.system().unwrap();
+        let spec = s.spec(&system);
+        assert_eq!(spec.inputs, ["T"]);
+        assert_eq!(spec.free_speeds, ["w3"]);
+        assert_eq!(spec.class_of("T"), SignalClass::Constant(Some(63.2)));
+        // Not in [motion], yet not zero: its value is a state.
+        assert_eq!(spec.class_of("w3"), SignalClass::TimeVarying);
+        assert!(!spec.class_of("w3").is_zero(0) && !spec.class_of("w3").is_zero(1));
+        assert_eq!(spec.class_of("w1"), SignalClass::Zero);
+        assert!(spec.zero_inputs().is_empty());
+        assert!(!spec.is_constant_motion());
+        assert!(
+            spec.describe_for(&system.signals)
+                .starts_with("w3: free, T: constant 63.2;"),
+            "{}",
+            spec.describe_for(&system.signals)
+        );
+
+        // An input left out (or given zero) is known to be zero.
+        for inputs in ["", r#"T = { kind = "zero" }"#] {
+            let s = hub("", inputs, "", "").unwrap();
+            let spec = s.spec(&system);
+            assert_eq!(spec.class_of("T"), SignalClass::Zero, "{inputs}");
+            assert_eq!(spec.zero_inputs(), ["T"], "{inputs}");
+        }
+        // A table or an exported input is time-varying.
+        let s = hub("", r#"T = { kind = "input" }"#, "", "").unwrap();
+        assert_eq!(s.signal("T"), Signal::Input);
+        assert_eq!(s.spec(&system).class_of("T"), SignalClass::TimeVarying);
+    }
+
+    #[test]
+    fn the_shipped_slew_scene_loads() {
+        let s = Scene::load(&root().join("examples/scenes/hub-slew.toml")).unwrap();
+        let Signal::Table { points, .. } = s.signal("T") else {
+            panic!("T is a table: {:?}", s.signal("T"));
+        };
+        assert_eq!(points.first(), Some(&(0.0, 118.25)));
+        assert_eq!(points.last(), Some(&(6.0, 0.0)));
+        let at = |t: f64| {
+            points
+                .iter()
+                .find(|(u, _)| (u - t).abs() < 1e-9)
+                .map(|p| p.1)
+        };
+        assert_eq!(at(1.0), Some(118.25));
+        assert_eq!(at(3.0), Some(-118.25));
+        assert_eq!(at(5.0), Some(0.0));
+        // The rigid slew (J_tot = 473 kg m^2) turns the hub by T0 t1^2 / J_tot.
+        let (r, l, rho, j) = (
+            s.constant("R").unwrap(),
+            s.constant("L").unwrap(),
+            s.constant("rho").unwrap(),
+            s.constant("J").unwrap(),
+        );
+        let j_tot = j + rho * ((r + l).powi(3) - r.powi(3)) / 3.0;
+        assert!((j_tot - 473.0).abs() < 1e-9, "{j_tot}");
+        assert!((118.25 * 2.0f64.powi(2) / j_tot - 1.0).abs() < 1e-12);
+        assert_eq!(s.solve.outputs, ["tip_u2", "w3", "theta3"]);
+        assert_eq!(
+            s.initial_free(),
+            [("w3".to_string(), 0.0), ("theta3".to_string(), 0.0)]
+        );
+        let system = s.system().unwrap();
+        assert_eq!(
+            crate::scene_file::free_names(&system),
+            [("w3".to_string(), "theta3".to_string())]
+        );
+        assert_eq!(input_names(&system), ["T"]);
+    }
+
+    /// The error of `r` as `file:line:col: `key`: message`, checked to be
+    /// located at `key`.
+    fn located(r: Result<Scene, SceneError>, key: &str) -> String {
+        let e = r.expect_err("refused");
+        assert_eq!(e.key.as_deref(), Some(key), "{e}");
+        assert!(e.position.is_some(), "{e}");
+        e.to_string()
+    }
+
+    #[test]
+    fn states_and_inputs_in_the_wrong_table_are_refused_at_the_key() {
+        // The entries of [motion], [inputs] and [initial] are lines 16, 18
+        // and 20 (an empty body is a blank line), `outputs` line 24.
+        let e = located(
+            hub(r#"w3 = { kind = "constant", value = 3.0 }"#, "", "", ""),
+            "motion.w3",
+        );
+        assert_eq!(
+            e,
+            "hub.toml:16:1: `motion.w3`: w3 is a free speed of model `hub_beam` (its value is a state): set its initial value in [initial] instead"
+        );
+        let e = located(
+            hub(r#"theta3 = { kind = "ramp", rate = 1.0 }"#, "", "", ""),
+            "motion.theta3",
+        );
+        assert_eq!(
+            e,
+            "hub.toml:16:1: `motion.theta3`: theta3 is the angle of the free speed w3 of model `hub_beam` (a state): set its initial value in [initial] instead"
+        );
+        let e = located(hub(TORQUE, "", "", ""), "motion.T");
+        assert_eq!(
+            e,
+            "hub.toml:16:1: `motion.T`: T is an input (an applied load) of model `hub_beam`: give its profile in [inputs] instead"
+        );
+        // An unknown motion signal lists the prescribed ones only.
+        let e = located(hub(r#"w4 = { kind = "zero" }"#, "", "", ""), "motion.w4");
+        assert_eq!(
+            e,
+            "hub.toml:16:1: `motion.w4`: unknown key `w4`, expected one of `w1`, `w2`, `v1`, `v2`, `v3`"
+        );
+
+        // [inputs]
+        let e = located(
+            hub("", r#"Q = { kind = "constant", value = 1.0 }"#, "", ""),
+            "inputs.Q",
+        );
+        assert_eq!(
+            e,
+            "hub.toml:18:1: `inputs.Q`: unknown key `Q`, expected one of `T` (the inputs of model `hub_beam`)"
+        );
+        let e = located(
+            hub("", r#"w1 = { kind = "constant", value = 1.0 }"#, "", ""),
+            "inputs.w1",
+        );
+        assert_eq!(
+            e,
+            "hub.toml:18:1: `inputs.w1`: w1 is a prescribed motion signal of model `hub_beam`, not an input: give its profile in [motion] instead"
+        );
+        let e = located(
+            hub("", r#"w3 = { kind = "constant", value = 1.0 }"#, "", ""),
+            "inputs.w3",
+        );
+        assert!(
+            e.starts_with("hub.toml:18:1: `inputs.w3`: w3 is a free speed of model `hub_beam`"),
+            "{e}"
+        );
+        // A model without loads has no inputs.
+        let text = GOOD.replace("[initial]", "[inputs]\nT = { kind = \"zero\" }\n[initial]");
+        let e = located(Scene::parse(&text, "good.toml", Path::new(".")), "inputs.T");
+        assert_eq!(
+            e,
+            "good.toml:16:1: `inputs.T`: model `hdv` has no inputs (its description applies no loads), so [inputs] must be empty"
+        );
+
+        // [initial]
+        let e = located(hub("", "", "omega = 1.0", ""), "initial.omega");
+        assert_eq!(
+            e,
+            "hub.toml:20:1: `initial.omega`: unknown key `omega`, expected one of `tip_u1`, `tip_u2`, `tip_u3`, `w3`, `theta3`"
+        );
+        let e = located(hub("", "", "T = 1.0", ""), "initial.T");
+        assert!(
+            e.ends_with("(`T` is an input of model `hub_beam`: give its profile in [inputs])"),
+            "{e}"
+        );
+        let e = located(hub("", "", "w1 = 1.0", ""), "initial.w1");
+        assert!(
+            e.ends_with(
+                "(`w1` is a prescribed signal of model `hub_beam`: give its profile in [motion])"
+            ),
+            "{e}"
+        );
+        let e = located(hub("", "", "w3 = inf", ""), "initial.w3");
+        assert_eq!(
+            e,
+            "hub.toml:20:6: `initial.w3`: expected a finite number, got inf"
+        );
+        // Without free speeds: the model's outputs only (and the hint).
+        let text = GOOD.replace("tip_u2 = 0.1", "w3 = 3.0");
+        let e = located(
+            Scene::parse(&text, "good.toml", Path::new(".")),
+            "initial.w3",
+        );
+        assert_eq!(
+            e,
+            "good.toml:16:1: `initial.w3`: unknown key `w3`, expected one of `tip_u1`, `tip_u2`, `tip_u3` (`w3` is a prescribed signal of model `hdv`: give its profile in [motion])"
+        );
+
+        // outputs: the free speeds and angles are allowed, others listed
+        let e = located(hub("", "", "", r#"outputs = ["omega"]"#), "solve.outputs");
+        assert_eq!(
+            e,
+            "hub.toml:24:12: `solve.outputs`: unknown output \"omega\", expected one of \"tip_u1\", \"tip_u2\", \"tip_u3\", \"w3\", \"theta3\""
+        );
+        assert_eq!(
+            hub("", "", "", r#"outputs = ["theta3"]"#)
+                .unwrap()
+                .solve
+                .outputs,
+            ["theta3"]
+        );
+    }
+
+    #[test]
+    fn an_input_profile_is_parsed_and_checked_like_motion() {
+        let e = located(hub("", r#"T = { kind = "step" }"#, "", ""), "inputs.T.kind");
+        assert!(
+            e.starts_with("hub.toml:18:14: `inputs.T.kind`: unknown profile kind \"step\", expected one of \"zero\", \"constant\""),
+            "{e}"
+        );
+        let e = located(hub("", r#"T = { kind = "constant" }"#, "", ""), "inputs.T");
+        assert_eq!(
+            e,
+            "hub.toml:18:5: `inputs.T`: missing required key `value` for kind \"constant\" (it takes value)"
+        );
+        let e = located(
+            hub(
+                "",
+                r#"T = { kind = "constant", value = 1.0, rate = 2.0 }"#,
+                "",
+                "",
+            ),
+            "inputs.T.rate",
+        );
+        assert!(
+            e.contains("not a parameter of kind \"constant\" (it takes value)"),
+            "{e}"
+        );
+        let e = located(
+            hub(
+                "",
+                r#"T = { kind = "constant", value = 1.0, extra = 2.0 }"#,
+                "",
+                "",
+            ),
+            "inputs.T.extra",
+        );
+        assert!(
+            e.contains("unknown key `extra`, expected one of `kind`"),
+            "{e}"
+        );
+        let e = located(
+            hub("", r#"T = { kind = "constant", value = nan }"#, "", ""),
+            "inputs.T.value",
+        );
+        assert!(e.ends_with("expected a finite number, got NaN"), "{e}");
+        let e = located(
+            hub(
+                "",
+                r#"T = { kind = "table", file = "missing.csv" }"#,
+                "",
+                "",
+            ),
+            "inputs.T.file",
+        );
+        assert!(e.contains("missing.csv: cannot read the table"), "{e}");
+        // A table shorter than the run.
+        let text = hub_text(
+            "",
+            r#"T = { kind = "table", file = "examples/scenes/hub-slew-torque.csv" }"#,
+            "",
+            "",
+        )
+        .replace("t_end = 2.0", "t_end = 7.0");
+        let e = located(Scene::parse(&text, "hub.toml", &root()), "inputs.T.file");
+        assert!(e.contains("(the scene runs from 0 to t_end = 7 s)"), "{e}");
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig { cases: 64, ..Default::default() })]
+
+        /// Any signal-like name in `[motion]`, `[inputs]` or `[initial]` of
+        /// the hub model: accepted exactly where it belongs (a prescribed
+        /// signal in `[motion]`, the input `T` in `[inputs]`, an output, the
+        /// free speed `w3` or its angle `theta3` in `[initial]`), with a
+        /// finite value; otherwise a located error at `TABLE.NAME` (or
+        /// deeper, `TABLE.NAME.value` for a bad number). Never a panic.
+        #[test]
+        fn any_name_in_motion_inputs_or_initial_is_accepted_or_located(
+            table in proptest::sample::select(vec!["motion", "inputs", "initial"]),
+            name in proptest::sample::select(vec!["w1", "v3", "w3", "theta3", "T", "Q", "tip_u2", "u2"]),
+            v in proptest::prop_oneof![
+                -100.0f64..100.0,
+                proptest::strategy::Just(f64::NAN),
+                proptest::strategy::Just(f64::INFINITY),
+            ],
+        ) {
+            let value = if v.is_nan() { "nan".to_string() } else if v.is_infinite() {
+                "inf".to_string()
+            } else { format!("{v:?}") };
+            let entry = if table == "initial" {
+                format!("{name} = {value}")
+            } else {
+                format!("{name} = {{ kind = \"constant\", value = {value} }}")
+            };
+            let r = match table {
+                "motion" => hub(&entry, "", "", ""),
+                "inputs" => hub("", &entry, "", ""),
+                _ => hub("", "", &entry, ""),
+            };
+            let belongs = match table {
+                "motion" => matches!(name, "w1" | "v3"),
+                "inputs" => name == "T",
+                _ => matches!(name, "w3" | "theta3" | "tip_u2"),
+            };
+            let good = belongs && v.is_finite();
+            match r {
+                Ok(s) => {
+                    proptest::prop_assert!(good, "accepted [{table}] {entry}");
+                    if table == "initial" {
+                        proptest::prop_assert_eq!(s.initial.get(name), v);
+                    } else {
+                        proptest::prop_assert_eq!(s.signal(name), Signal::Constant { value: v });
+                        let spec = s.spec(&s.system().unwrap());
+                        proptest::prop_assert_eq!(
+                            spec.class_of(name),
+                            crate::scene::SignalClass::Constant(Some(v))
+                        );
+                    }
+                    proptest::prop_assert_eq!(
+                        s.initial_free().len(), 2, "w3 and theta3 always have a value"
+                    );
+                }
+                Err(e) => {
+                    proptest::prop_assert!(!good, "refused [{table}] {entry}: {e}");
+                    let want = format!("{table}.{name}");
+                    let key = e.key.clone().unwrap_or_default();
+                    proptest::prop_assert!(
+                        key == want || key.starts_with(&format!("{want}.")),
+                        "{}", e
+                    );
+                    proptest::prop_assert!(e.position.is_some(), "{}", e);
+                    proptest::prop_assert!(e.to_string().starts_with("hub.toml:"), "{}", e);
+                    if !belongs {
+                        // Where it belongs, or what is allowed, is named.
+                        let m = &e.message;
+                        proptest::prop_assert!(
+                            m.contains("[initial]") || m.contains("[inputs]")
+                                || m.contains("[motion]") || m.contains("expected one of"),
+                            "{}", e
+                        );
+                    }
+                }
+            }
+        }
 
         /// Any key and number in `[damping]`: accepted exactly when the key
         /// names a field with modes and the ratio is finite in `[0, 1)`;
