@@ -154,16 +154,19 @@ pub enum GenericError {
         /// Smallest over largest pivot magnitude.
         ratio: f64,
     },
-    /// The system has free rigid speeds (`DerivedSystem::free_speeds`),
-    /// which the generic evaluator does not integrate yet.
-    #[error(
-        "free speeds are not supported by the generic evaluator (model `{model}` has {speeds} free)"
-    )]
-    FreeSpeeds {
-        /// Model name.
-        model: String,
-        /// The free speeds' names.
-        speeds: String,
+    /// A term's use of a free rigid speed that the evaluator does not
+    /// support (a second rate, a rate to a power, a rate times an
+    /// acceleration or times a motion-dependent factor).
+    #[error("term {term} of equation family {equation}: free speed `{speed}`: {message}")]
+    FreeSpeed {
+        /// Equation family index.
+        equation: usize,
+        /// Term index.
+        term: usize,
+        /// The free speed's name.
+        speed: String,
+        /// What is unsupported.
+        message: String,
     },
 }
 
@@ -336,10 +339,14 @@ fn assemble_terms(
 ) -> Result<(Vec<TermMatrix>, Vec<TermTensor>), GenericError> {
     let mut out = Vec::new();
     let mut products = Vec::new();
+    let free_names = crate::ir::free_speed_names(system);
     for (e, family) in system.equations.iter().enumerate() {
-        if count_of(fields, &family.field)? == 0 {
+        // A free speed's equation: one row, kernels without index `I`.
+        let free_row = free_names.contains(&family.field);
+        if !free_row && count_of(fields, &family.field)? == 0 {
             continue;
         }
+        let row: Option<&str> = (!free_row).then_some(family.field.as_str());
         'terms: for (t, term) in family.terms.iter().enumerate() {
             for c in term.factors() {
                 if count_of(fields, &c.field)? == 0 {
@@ -353,8 +360,7 @@ fn assemble_terms(
             };
             if !term.products.is_empty() {
                 let names: Vec<&str> = term.factors().map(|c| c.field.as_str()).collect();
-                let tensor =
-                    kernel_tensor(&term.kernel, Some(&family.field), &names, ctx).map_err(wrap)?;
+                let tensor = kernel_tensor(&term.kernel, row, &names, ctx).map_err(wrap)?;
                 products.push(TermTensor {
                     equation: e,
                     term: t,
@@ -367,7 +373,14 @@ fn assemble_terms(
                 continue;
             }
             let col = term.coordinate.as_ref().map(|c| c.field.as_str());
-            let matrix = kernel_matrix(&term.kernel, &family.field, col, ctx).map_err(wrap)?;
+            let matrix = match row {
+                Some(row) => kernel_matrix(&term.kernel, row, col, ctx).map_err(wrap)?,
+                None => {
+                    let names: Vec<&str> = col.into_iter().collect();
+                    let t = kernel_tensor(&term.kernel, None, &names, ctx).map_err(wrap)?;
+                    DMatrix::from_row_slice(1, t.dims[1], &t.data)
+                }
+            };
             out.push(TermMatrix {
                 equation: e,
                 term: t,
@@ -643,6 +656,7 @@ struct OutputEval {
 pub struct GenericSystem<M: MotionSource> {
     motion: M,
     layout: Vec<CoordinateBlock>,
+    free_coordinates: Vec<FreeCoordinate>,
     n: usize,
     mass: DMatrix<f64>,
     elastic: DMatrix<f64>,
@@ -696,6 +710,114 @@ fn check_signals(motion: &MotionPoly, count: usize) -> Result<(), GenericError> 
     Ok(())
 }
 
+/// A free rigid speed's angle among the coordinates (see the module docs,
+/// "State layout").
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FreeCoordinate {
+    /// The speed's name (`w3`), a signal of the derived system.
+    pub speed: String,
+    /// Its angle's name (`theta3`).
+    pub angle: String,
+    /// The angle's index in `q`: the speed is `y[n + index]`.
+    pub index: usize,
+}
+
+/// A motion monomial's free-speed part (see [`split_free`]).
+struct FreePart {
+    /// The monomial without its free-speed factors.
+    rest: MotionPoly,
+    /// Value factors: (angle index in `q`, power).
+    free: Vec<(usize, u32)>,
+    /// The rate factor's angle index (power 1).
+    accel: Option<usize>,
+}
+
+fn free_error(equation: usize, term: usize, speed: &str, message: &str) -> GenericError {
+    GenericError::FreeSpeed {
+        equation,
+        term,
+        speed: speed.to_string(),
+        message: message.to_string(),
+    }
+}
+
+/// `motion` with every coefficient times `sign` (plus or minus one).
+fn scaled(motion: &MotionPoly, sign: f64) -> MotionPoly {
+    let mut m = motion.clone();
+    if sign < 0.0 {
+        for t in &mut m.terms {
+            t.coeff = crate::ir::Rational::new(-t.coeff.num, t.coeff.den);
+        }
+    }
+    m
+}
+
+/// Split `motion` into its monomials without free speeds (kept, for the
+/// structured linear part) and one [`FreePart`] per monomial with some:
+/// `w^p` becomes a value factor, `dw` an acceleration factor; a second
+/// rate, a rate to a power above one or a higher derivative is refused.
+fn split_free(
+    motion: &MotionPoly,
+    free_of: &[Option<usize>],
+    names: &[String],
+    n_elastic: usize,
+    (equation, term): (usize, usize),
+) -> Result<(MotionPoly, Vec<FreePart>), GenericError> {
+    let mut kept = MotionPoly::default();
+    let mut parts = Vec::new();
+    for m in &motion.terms {
+        let mut rest = m.clone();
+        rest.factors.clear();
+        let mut free = Vec::new();
+        let mut accel = None;
+        for (sref, p) in &m.factors {
+            let Some(a) = free_of.get(usize::from(sref.signal)).copied().flatten() else {
+                rest.factors.push((sref.clone(), *p));
+                continue;
+            };
+            let name = &names[a - n_elastic];
+            match sref.derivative {
+                0 => free.push((a, *p)),
+                1 if *p == 1 && accel.is_none() => accel = Some(a),
+                1 if *p > 1 => {
+                    return Err(free_error(
+                        equation,
+                        term,
+                        name,
+                        &format!("its rate to the power {p} (equations are linear in accelerations)"),
+                    ));
+                }
+                1 => {
+                    return Err(free_error(
+                        equation,
+                        term,
+                        name,
+                        "a product of two free rates (equations are linear in accelerations)",
+                    ));
+                }
+                d => {
+                    return Err(free_error(
+                        equation,
+                        term,
+                        name,
+                        &format!("time derivative {d} (only the speed and its rate are states)"),
+                    ));
+                }
+            }
+        }
+        if free.is_empty() && accel.is_none() {
+            kept.terms.push(m.clone());
+        } else {
+            parts.push(FreePart {
+                rest: MotionPoly { terms: vec![rest] },
+                free,
+                accel,
+            });
+        }
+    }
+    Ok((kept, parts))
+}
+
 impl GenericSystem<BoundMotion> {
     /// Assemble `system` with `params`, driven by `motion` bound by name to
     /// the system's signals ([`Motion::bind`]). The system is declared
@@ -727,12 +849,6 @@ impl<M: MotionSource> GenericSystem<M> {
         params: &Parameters,
         motion: M,
     ) -> Result<Self, GenericError> {
-        if !system.free_speeds.is_empty() {
-            return Err(GenericError::FreeSpeeds {
-                model: system.model.clone(),
-                speeds: crate::ir::free_speed_names(system).join(", "),
-            });
-        }
         let fields = resolve_fields(system, params)?;
         let ctx = context(system, params, &fields)?;
         let mut layout = Vec::new();
@@ -747,7 +863,42 @@ impl<M: MotionSource> GenericSystem<M> {
                 n += f.count;
             }
         }
-        let offset = |name: &str| layout.iter().find(|b| b.field == name).map(|b| b.offset);
+        // The free speeds' angles follow the elastic coordinates (see the
+        // module docs, "State layout").
+        let n_elastic = n;
+        let speed_names = crate::ir::free_speed_names(system);
+        let mut free_coordinates = Vec::new();
+        let mut free_of = vec![None; system.signals.len()];
+        for (k, fs) in system.free_speeds.iter().enumerate() {
+            if let Some(slot) = free_of.get_mut(usize::from(fs.signal)) {
+                *slot = Some(n_elastic + k);
+            }
+            free_coordinates.push(FreeCoordinate {
+                speed: speed_names[k].clone(),
+                angle: fs.angle.clone(),
+                index: n_elastic + k,
+            });
+        }
+        n += free_coordinates.len();
+        let mut full_layout = layout.clone();
+        full_layout.extend(free_coordinates.iter().map(|c| CoordinateBlock {
+            field: c.angle.clone(),
+            offset: c.index,
+            count: 1,
+        }));
+        // Rows of a field's equations, or of a free speed's one equation.
+        let offset = |name: &str| {
+            layout
+                .iter()
+                .find(|b| b.field == name)
+                .map(|b| b.offset)
+                .or_else(|| {
+                    free_coordinates
+                        .iter()
+                        .find(|c| c.speed == name)
+                        .map(|c| c.index)
+                })
+        };
         let (terms, product_tensors) = assemble_terms(system, &fields, &ctx)?;
         let mut mass = DMatrix::zeros(n, n);
         let mut elastic = DMatrix::zeros(n, n);
@@ -757,10 +908,87 @@ impl<M: MotionSource> GenericSystem<M> {
         let mut varying = Vec::new();
         let mut builder = Builder::new(n);
         let no_motion = vec![[0.0; 2]; system.signals.len()];
+        let mut free_products = Vec::new();
         for tm in &terms {
-            check_signals(&tm.motion, system.signals.len())?;
             let row = offset(&tm.row_field).unwrap_or(0);
             let (rows, cols) = tm.matrix.shape();
+            let (kept, lowered) = split_free(
+                &tm.motion,
+                &free_of,
+                &speed_names,
+                n_elastic,
+                (tm.equation, tm.term),
+            )?;
+            let sign = if tm.kind == TermKind::Forcing {
+                -1.0
+            } else {
+                1.0
+            };
+            for part in lowered {
+                check_signals(&part.rest, system.signals.len())?;
+                if let Some(a) = part.accel {
+                    if tm.coordinate.as_ref().is_some_and(|c| c.order == 2) {
+                        return Err(free_error(
+                            tm.equation,
+                            tm.term,
+                            &speed_names[a - n_elastic],
+                            "its rate multiplies an acceleration",
+                        ));
+                    }
+                    if tm.coordinate.is_none() && part.free.is_empty() {
+                        // `c dw` in a coordinate-free term: a constant entry
+                        // of M0 in the speed's column (the forcing side's
+                        // sign turned to the left-hand side).
+                        let c = sign * part.rest.eval(&[]);
+                        for i in 0..rows {
+                            mass[(row + i, a)] += c * tm.matrix[(i, 0)];
+                        }
+                        continue;
+                    }
+                }
+                let factors = match &tm.coordinate {
+                    None => Vec::new(),
+                    Some(c) => {
+                        if c.order > 2 {
+                            return Err(GenericError::InvalidCoordinateOrder {
+                                field: c.field.clone(),
+                                order: c.order,
+                            });
+                        }
+                        vec![StateFactor {
+                            offset: offset(&c.field).unwrap_or(0),
+                            count: cols,
+                            derivative: c.order,
+                        }]
+                    }
+                };
+                let mut data = Vec::with_capacity(rows * cols);
+                for i in 0..rows {
+                    data.extend(tm.matrix.row(i).iter());
+                }
+                free_products.push(ProductTerm {
+                    equation: tm.equation,
+                    term: tm.term,
+                    kind: tm.kind,
+                    rows: row..row + rows,
+                    factors,
+                    motion: scaled(&part.rest, sign),
+                    tensor: KernelTensor {
+                        dims: [rows, cols, 1, 1],
+                        data,
+                    },
+                    free: part.free,
+                    accel: part.accel,
+                });
+            }
+            if kept.terms.is_empty() && !tm.motion.terms.is_empty() {
+                continue;
+            }
+            let tm = &TermMatrix {
+                motion: kept,
+                ..tm.clone()
+            };
+            check_signals(&tm.motion, system.signals.len())?;
             let constant = tm.motion.is_constant();
             let factor = if constant {
                 tm.motion.eval(&no_motion)
@@ -860,20 +1088,36 @@ impl<M: MotionSource> GenericSystem<M> {
             }
         }
         let solver = factorize(&mass)?;
-        let structured = builder.finish(&layout, |b| solver.solve_mut(b));
-        let poly = if product_tensors.is_empty() {
+        let structured = builder.finish(&full_layout, |b| solver.solve_mut(b));
+        let poly = if product_tensors.is_empty() && free_products.is_empty() {
             None
         } else {
             let block = |name: &str| {
-                layout
+                full_layout
                     .iter()
                     .find(|b| b.field == name)
                     .map(|b| (b.offset, b.count))
+                    .or_else(|| offset(name).map(|o| (o, 1)))
                     .ok_or_else(|| GenericError::UnknownField { field: name.into() })
             };
-            let mut placed = Vec::with_capacity(product_tensors.len());
+            let mut placed = Vec::with_capacity(product_tensors.len() + free_products.len());
+            for term in free_products {
+                if term.is_mass() && !term.motion.is_constant() {
+                    return Err(GenericError::NonConstantMass {
+                        equation: term.equation,
+                        term: term.term,
+                    });
+                }
+                placed.push(term);
+            }
             for tt in product_tensors {
-                check_signals(&tt.motion, system.signals.len())?;
+                let (kept, lowered) = split_free(
+                    &tt.motion,
+                    &free_of,
+                    &speed_names,
+                    n_elastic,
+                    (tt.equation, tt.term),
+                )?;
                 let (row, rows) = block(&tt.row_field)?;
                 let mut factors = Vec::with_capacity(tt.factors.len());
                 for (p, c) in tt.factors.iter().enumerate() {
@@ -893,22 +1137,44 @@ impl<M: MotionSource> GenericSystem<M> {
                         derivative: c.order,
                     });
                 }
-                let term = ProductTerm {
-                    equation: tt.equation,
-                    term: tt.term,
-                    kind: tt.kind,
-                    rows: row..row + rows,
-                    factors,
-                    motion: tt.motion,
-                    tensor: tt.tensor,
-                };
-                if term.is_mass() && !term.motion.is_constant() {
-                    return Err(GenericError::NonConstantMass {
-                        equation: term.equation,
-                        term: term.term,
-                    });
+                let mut parts: Vec<(MotionPoly, Vec<(usize, u32)>, Option<usize>)> = lowered
+                    .into_iter()
+                    .map(|p| (p.rest, p.free, p.accel))
+                    .collect();
+                if !kept.terms.is_empty() || tt.motion.terms.is_empty() {
+                    parts.push((kept, Vec::new(), None));
                 }
-                placed.push(term);
+                for (motion, free, accel) in parts {
+                    check_signals(&motion, system.signals.len())?;
+                    if let Some(a) = accel
+                        && factors.first().is_some_and(|f| f.derivative == 2)
+                    {
+                        return Err(free_error(
+                            tt.equation,
+                            tt.term,
+                            &speed_names[a - n_elastic],
+                            "its rate multiplies an acceleration",
+                        ));
+                    }
+                    let term = ProductTerm {
+                        equation: tt.equation,
+                        term: tt.term,
+                        kind: tt.kind,
+                        rows: row..row + rows,
+                        factors: factors.clone(),
+                        motion,
+                        tensor: tt.tensor.clone(),
+                        free,
+                        accel,
+                    };
+                    if term.is_mass() && !term.motion.is_constant() {
+                        return Err(GenericError::NonConstantMass {
+                            equation: term.equation,
+                            term: term.term,
+                        });
+                    }
+                    placed.push(term);
+                }
             }
             let mut mass_inv = DMatrix::identity(n, n);
             solver.solve_mut(&mut mass_inv);
@@ -971,6 +1237,18 @@ impl<M: MotionSource> GenericSystem<M> {
             }
             outputs.push(eval);
         }
+        // Each free speed's value and angle, after the model's outputs.
+        for c in &free_coordinates {
+            for (name, at) in [(&c.speed, n + c.index), (&c.angle, c.index)] {
+                output_names.push(intern(name));
+                outputs.push(OutputEval {
+                    constant: 0.0,
+                    linear: vec![(at, DVector::from_element(1, 1.0))],
+                    quadratic: Vec::new(),
+                    higher: Vec::new(),
+                });
+            }
+        }
         let constant_motion =
             varying.is_empty() && !poly.as_ref().is_some_and(Poly::is_time_varying);
         let time_invariant = params.time_invariant || constant_motion;
@@ -980,6 +1258,7 @@ impl<M: MotionSource> GenericSystem<M> {
             poly,
             motion,
             layout,
+            free_coordinates,
             n,
             mass,
             elastic,
@@ -1039,10 +1318,19 @@ impl<M: MotionSource> GenericSystem<M> {
         self.n
     }
 
-    /// Where each (non-empty) field's coordinates sit in `q`.
+    /// Where each (non-empty) field's coordinates sit in `q` (the elastic
+    /// coordinates; the free speeds' angles follow them, see
+    /// [`GenericSystem::free_coordinates`]).
     #[must_use]
     pub fn coordinate_layout(&self) -> &[CoordinateBlock] {
         &self.layout
+    }
+
+    /// The free rigid speeds' angles, after the elastic coordinates, in
+    /// [`DerivedSystem::free_speeds`] order (empty without free speeds).
+    #[must_use]
+    pub fn free_coordinates(&self) -> &[FreeCoordinate] {
+        &self.free_coordinates
     }
 
     /// The constant mass matrix `M`.

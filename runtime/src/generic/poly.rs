@@ -21,9 +21,20 @@
 //! in preallocated scratch).
 //!
 //! A factor is `(block, derivative)` and nothing in the evaluation assumes
-//! that a block is a field's modes: a free rigid speed (a block of size 1,
-//! its angle among the coordinates, its rate among the speeds) fits the
-//! same list.
+//! that a block is a field's modes.
+//!
+//! # Free rigid speeds
+//!
+//! A free speed `w` is the rate of its angle `theta`, a coordinate of its
+//! own (after the elastic ones, see [`crate::generic`]). The motion
+//! monomials that mention it are lowered here into scalar state factors of
+//! a term, beside its coordinate factors ([`ProductTerm::free`]): `w^p` is
+//! `y[n + a]^p` (`a` the angle's index in `q`), and a term whose monomial
+//! has `dw` ([`ProductTerm::accel`]) multiplies the acceleration
+//! `qdd[a]`, i.e. contributes to column `a` of `M(y)`:
+//! `M[rows, a] += m(t) w^p T[i, j, k, l] x_j p_k p_l` (its coordinate
+//! factors are then of derivative 0 or 1). A constant `c dw` of a
+//! coordinate-free term is part of `M0` instead (assembled by the caller).
 
 use crate::assemble::KernelTensor;
 use crate::ir::{MotionPoly, TermKind};
@@ -61,6 +72,12 @@ pub struct ProductTerm {
     pub motion: MotionPoly,
     /// `T[i, j, k, l]`, extents `[rows, factor counts.., 1..]`.
     pub tensor: KernelTensor,
+    /// Free-speed value factors `(a, p)`: the term is multiplied by
+    /// `y[n + a]^p`, the rate of angle coordinate `a` (see the module docs).
+    pub free: Vec<(usize, u32)>,
+    /// A free-speed acceleration factor: the term multiplies `qdd[a]` (a
+    /// mass term in column `a`).
+    pub accel: Option<usize>,
 }
 
 impl ProductTerm {
@@ -68,7 +85,49 @@ impl ProductTerm {
     /// mass matrix).
     #[must_use]
     pub fn is_mass(&self) -> bool {
-        self.factors.first().is_some_and(|f| f.derivative == 2)
+        self.accel.is_some() || self.factors.first().is_some_and(|f| f.derivative == 2)
+    }
+
+    /// `prod y[n + a]^p` over the free-speed value factors.
+    fn free_scalar(&self, n: usize, y: &[f64]) -> f64 {
+        self.free
+            .iter()
+            .fold(1.0, |acc, &(a, p)| acc * y[n + a].powi(p as i32))
+    }
+
+    /// `d/d y[n + a]` of [`Self::free_scalar`] for its factor `f`.
+    fn free_partial(&self, f: usize, n: usize, y: &[f64]) -> f64 {
+        self.free
+            .iter()
+            .enumerate()
+            .fold(1.0, |acc, (g, &(a, p))| {
+                if g == f {
+                    acc * f64::from(p) * y[n + a].powi(p as i32 - 1)
+                } else {
+                    acc * y[n + a].powi(p as i32)
+                }
+            })
+    }
+
+    /// `sum_{jkl} T[i, j, k, l] v0_j v1_k v2_l` for row `i`.
+    fn row_value(&self, i: usize, v: [&[f64]; 3]) -> f64 {
+        let [_, nj, nk, nl] = self.tensor.dims;
+        let data = &self.tensor.data;
+        let mut sum = 0.0;
+        for j in 0..nj {
+            let base_j = (i * nj + j) * nk;
+            let mut sj = 0.0;
+            for k in 0..nk {
+                let base = (base_j + k) * nl;
+                let mut sk = 0.0;
+                for l in 0..nl {
+                    sk += data[base + l] * v[2][l];
+                }
+                sj += sk * v[1][k];
+            }
+            sum += sj * v[0][j];
+        }
+        sum
     }
 
     /// The vector of factor `p` for state `y` (length `2n`) and
@@ -87,24 +146,8 @@ impl ProductTerm {
 
     /// `out[rows] += s * sum_{jkl} T[i, j, k, l] v0_j v1_k v2_l`.
     fn contract(&self, s: f64, v: [&[f64]; 3], out: &mut [f64]) {
-        let [ni, nj, nk, nl] = self.tensor.dims;
-        let data = &self.tensor.data;
-        for i in 0..ni {
-            let mut sum = 0.0;
-            for j in 0..nj {
-                let base_j = (i * nj + j) * nk;
-                let mut sj = 0.0;
-                for k in 0..nk {
-                    let base = (base_j + k) * nl;
-                    let mut sk = 0.0;
-                    for l in 0..nl {
-                        sk += data[base + l] * v[2][l];
-                    }
-                    sj += sk * v[1][k];
-                }
-                sum += sj * v[0][j];
-            }
-            out[self.rows.start + i] += s * sum;
+        for i in 0..self.tensor.dims[0] {
+            out[self.rows.start + i] += s * self.row_value(i, v);
         }
     }
 
@@ -226,7 +269,11 @@ impl Poly {
         let mut f = vec![0.0; n];
         for (t, term) in self.terms.iter().enumerate() {
             let Some(c) = self.constant[t] else { continue };
-            if term.kind != TermKind::Stiffness || term.factors.iter().any(|f| f.derivative != 0) {
+            if term.kind != TermKind::Stiffness
+                || term.factors.iter().any(|f| f.derivative != 0)
+                || !term.free.is_empty()
+                || term.accel.is_some()
+            {
                 continue;
             }
             f.fill(0.0);
@@ -263,8 +310,20 @@ impl Poly {
             if !term.is_mass() {
                 continue;
             }
-            let f = self.factor(t, values);
+            let f = self.factor(t, values) * term.free_scalar(self.n, y);
             if f == 0.0 {
+                continue;
+            }
+            if let Some(a) = term.accel {
+                // Column `a` of M: the coordinate factors' contraction.
+                let v = [
+                    term.vector(0, self.n, y, &[]),
+                    term.vector(1, self.n, y, &[]),
+                    term.vector(2, self.n, y, &[]),
+                ];
+                for i in 0..term.tensor.dims[0] {
+                    s.m[(term.rows.start + i, a)] += f * term.row_value(i, v);
+                }
                 continue;
             }
             let v = [
@@ -293,7 +352,7 @@ impl Poly {
             if term.is_mass() {
                 continue;
             }
-            let f = self.factor(t, values);
+            let f = self.factor(t, values) * term.free_scalar(n, y);
             if f == 0.0 {
                 continue;
             }
@@ -365,11 +424,25 @@ impl Poly {
                 term.vector(1, n, y, a.as_slice()),
                 term.vector(2, n, y, a.as_slice()),
             ];
+            // The acceleration of a free speed's mass term, held fixed
+            // like `a` of a mass term's first factor.
+            let acc = term.accel.map_or(1.0, |k| a[k]);
+            let scale = f * term.free_scalar(n, y) * acc;
             // A mass term's first factor is `a`, held fixed here.
-            let first = usize::from(term.is_mass());
+            let first = usize::from(term.accel.is_none() && term.is_mass());
             for (p, factor) in term.factors.iter().enumerate().skip(first) {
                 let col = factor.offset + if factor.derivative == 1 { n } else { 0 };
-                term.partial(f, v, p, col, &mut s.dr);
+                term.partial(scale, v, p, col, &mut s.dr);
+            }
+            // The free speeds' value factors `w^p`: columns `n + angle`.
+            for (g, &(k, _)) in term.free.iter().enumerate() {
+                let c = f * term.free_partial(g, n, y) * acc;
+                if c == 0.0 {
+                    continue;
+                }
+                for i in 0..term.tensor.dims[0] {
+                    s.dr[(term.rows.start + i, n + k)] += c * term.row_value(i, v);
+                }
             }
         }
         s.a = a;
