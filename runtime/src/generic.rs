@@ -1396,6 +1396,23 @@ impl<M: MotionSource> GenericSystem<M> {
         f
     }
 
+    /// The mass matrix at state `y`: [`GenericSystem::mass_matrix`] plus the
+    /// configuration-dependent entries of mass product terms (a
+    /// higher-order model's, and a free speed's `dw q` terms in its column).
+    /// Allocates; NaN for a state of the wrong length.
+    #[must_use]
+    pub fn mass_matrix_at(&self, y: &DVector<f64>) -> DMatrix<f64> {
+        if y.len() != 2 * self.n {
+            return DMatrix::from_element(self.n, self.n, f64::NAN);
+        }
+        match &self.poly {
+            Some(p) if p.terms().iter().any(poly::ProductTerm::is_mass) => {
+                p.mass_matrix_at(y.as_slice())
+            }
+            _ => self.mass.clone(),
+        }
+    }
+
     /// `1/2 qdot^T M qdot`: the kinetic energy of the elastic motion relative
     /// to the moving frame (NaN for a state of the wrong length). Above
     /// order 1 the mass matrix is the configuration's, `M(q)` (the Hessian of
