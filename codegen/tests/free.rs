@@ -273,9 +273,10 @@ fn refused_downstream() {
     let e = kanegen_runtime::generic::GenericSystem::new(&d.system, &params, motion)
         .err()
         .unwrap();
+    // The generic evaluator runs free speeds (runtime/tests/free_speeds.rs):
+    // what fails here is the missing mode counts, not the free speed.
     assert!(
-        e.to_string()
-            .contains("free speeds are not supported by the generic evaluator"),
+        !e.to_string().contains("free speeds are not supported"),
         "{e}"
     );
 }

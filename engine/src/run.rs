@@ -357,6 +357,19 @@ pub fn motion(scene: &Scene, system: &DerivedSystem) -> Result<Motion, Error> {
         }
         m = m.with(name.clone(), p);
     }
+    // The applied loads' inputs (`[inputs]`, a torque `T`): signals of time
+    // supplied like prescribed motion (issue 14).
+    for (name, sig) in &scene.inputs {
+        let p = profile(sig)
+            .map_err(|e| Error::new(format!("{}: `inputs.{name}`: {e}", scene.file)))?;
+        if !system.signals.contains(name) {
+            return Err(Error::new(format!(
+                "{}: `inputs.{name}`: model `{}` has no input `{name}`",
+                scene.file, system.model
+            )));
+        }
+        m = m.with(name.clone(), p);
+    }
     Ok(m)
 }
 
@@ -504,6 +517,14 @@ pub fn assemble_with(scene: &Scene, how: Specialize) -> Result<Assembled, Error>
         .map_err(|e| Error::new(at(&e)))?;
     let motion = motion(scene, &system)?;
     let mut time_invariant = motion.is_time_invariant();
+    // The generator's specialization refuses free speeds (`free speeds are
+    // not supported by specialize`): a model with free speeds runs
+    // unspecialized for now, whatever `how` asks.
+    let how = if system.free_speeds.is_empty() {
+        how
+    } else {
+        Specialize::Off
+    };
     let (system, modes, specialized) = match how {
         Specialize::Off => (system, modes, None),
         Specialize::Scene | Specialize::SceneAllOutputs => {
@@ -651,6 +672,12 @@ pub fn initial_state(scene: &Scene, a: &Assembled, buf: &mut [f64]) -> Result<DV
         }
         y0[offset] = value / per_unit;
     }
+    // Free speeds and their angles (`[initial] w3`, `theta3`): the angle is
+    // a coordinate after the elastic ones, the speed its rate.
+    for c in a.system.free_coordinates() {
+        y0[n + c.index] = scene.initial.get(&c.speed);
+        y0[c.index] = scene.initial.get(&c.angle);
+    }
     Ok(y0)
 }
 
@@ -672,6 +699,15 @@ fn solver_options(
         } else {
             "an exponential (Magnus) method integrates y' = A(t) y + b(t) and needs that linear form"
         };
+        let free = &scene.initial.free;
+        if !free.is_empty() {
+            let speeds: Vec<&str> = free.iter().step_by(2).map(|(n, _)| n.as_str()).collect();
+            return Err(Error::new(at(&format!(
+                "`solve.method`: \"{}\" cannot integrate this scene: {why}, and the free speed {} is a state that multiplies the coordinates and itself (`w3^2 q`, `w3 qdot`, `w3^2` in the equations: they are nonlinear); use method = \"auto\", \"radau5\", \"sdirk4\" or an explicit method (\"dop853\", \"dopri5\", \"rk4\")",
+                s.method,
+                speeds.join(", ")
+            ))));
+        }
         return Err(Error::new(at(&format!(
             "`solve.method`: \"{}\" cannot integrate this scene: {why}, and `order = {}` keeps products of the coordinates and their rates in the equations (they are nonlinear); use method = \"auto\", \"radau5\", \"sdirk4\" or an explicit method (\"dop853\", \"dopri5\", \"rk4\"), or `order = 1`",
             s.method,
@@ -805,6 +841,7 @@ pub fn simulate_with(
     let mut buf = vec![0.0; names.len()];
     let y0 = initial_state(scene, &assembled, &mut buf)?;
     let (_, options) = solver_options(scene, assembled.time_invariant, sys.is_affine())?;
+    let model_outputs = names.len() - 2 * sys.free_coordinates().len();
 
     let limit = scene.beam.length;
     let mut summary = Summary {
@@ -825,7 +862,9 @@ pub fn simulate_with(
                 reason: "the tip displacement is no longer finite".into(),
             });
         }
-        let (k, v) = out
+        // The model's outputs only: the free speeds and angles that follow
+        // them are no displacements.
+        let (k, v) = out[..model_outputs]
             .iter()
             .enumerate()
             .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))?;

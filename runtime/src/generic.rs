@@ -14,6 +14,20 @@
 //! Coordinates concatenate the fields in `DerivedSystem::fields` order,
 //! skipping fields with zero modes (terms that multiply them, and equation
 //! families they own, are dropped), and the state is `y = [q; qdot]`.
+//!
+//! # State layout with free speeds
+//!
+//! A free rigid speed (`DerivedSystem::free_speeds`, e.g. a hub's `w3`)
+//! adds one coordinate, its angle (`theta3`), after the elastic
+//! coordinates, in `free_speeds` order: `q = [elastic.., angles..]`, `y =
+//! [q; qdot]`, so the speed's value is its angle's rate, `w3 = y[n +
+//! index]` ([`GenericSystem::free_coordinates`]). Its equation is the row
+//! of its angle. The outputs are the model's, then each free speed's name
+//! and its angle's name (`w3`, `theta3`). A free speed's signal is never
+//! read from the motion source: its monomials are lowered into state
+//! factors of the polynomial part (see [`poly`], "Free rigid speeds"), so
+//! the system is not affine. Inputs (`DerivedSystem::inputs`) are read
+//! from the motion source like prescribed signals.
 
 use crate::assemble::{
     AssembleError, KernelContext, KernelTensor, kernel_matrix, kernel_tensor, output_term_matrix,
@@ -784,7 +798,9 @@ fn split_free(
                         equation,
                         term,
                         name,
-                        &format!("its rate to the power {p} (equations are linear in accelerations)"),
+                        &format!(
+                            "its rate to the power {p} (equations are linear in accelerations)"
+                        ),
                     ));
                 }
                 1 => {
@@ -1137,14 +1153,20 @@ impl<M: MotionSource> GenericSystem<M> {
                         derivative: c.order,
                     });
                 }
-                let mut parts: Vec<(MotionPoly, Vec<(usize, u32)>, Option<usize>)> = lowered
-                    .into_iter()
-                    .map(|p| (p.rest, p.free, p.accel))
-                    .collect();
+                let mut parts = lowered;
                 if !kept.terms.is_empty() || tt.motion.terms.is_empty() {
-                    parts.push((kept, Vec::new(), None));
+                    parts.push(FreePart {
+                        rest: kept,
+                        free: Vec::new(),
+                        accel: None,
+                    });
                 }
-                for (motion, free, accel) in parts {
+                for FreePart {
+                    rest: motion,
+                    free,
+                    accel,
+                } in parts
+                {
                     check_signals(&motion, system.signals.len())?;
                     if let Some(a) = accel
                         && factors.first().is_some_and(|f| f.derivative == 2)

@@ -137,7 +137,10 @@ fn layout_outputs_and_the_hub_row() {
     assert_eq!(sys.coordinate_count(), 4);
     let free = sys.free_coordinates();
     assert_eq!(free.len(), 1);
-    assert_eq!((free[0].speed.as_str(), free[0].angle.as_str()), ("w3", "theta3"));
+    assert_eq!(
+        (free[0].speed.as_str(), free[0].angle.as_str()),
+        ("w3", "theta3")
+    );
     assert_eq!(free[0].index, 3);
     let names = sys.output_names();
     assert_eq!(&names[names.len() - 2..], &["w3", "theta3"]);
@@ -153,7 +156,11 @@ fn layout_outputs_and_the_hub_row() {
     assert!((m[(a, a)] - i0).abs() < 1e-12 * i0, "{} vs {i0}", m[(a, a)]);
     for j in 0..2 {
         let b = RHO * moment("bending", j, 1);
-        assert!((m[(a, 1 + j)] - b).abs() < 1e-12 * i0, "{} vs {b}", m[(a, 1 + j)]);
+        assert!(
+            (m[(a, 1 + j)] - b).abs() < 1e-12 * i0,
+            "{} vs {b}",
+            m[(a, 1 + j)]
+        );
         // Symmetric: the beam's equations carry (R + x) dw3.
         assert!((m[(1 + j, a)] - b).abs() < 1e-12 * i0);
     }
@@ -224,7 +231,11 @@ fn torque_free_angular_momentum_is_conserved() {
 fn infinite_hub_inertia_is_the_prescribed_spin() {
     let omega = 2.0;
     let counts = [1, 2, 0];
-    let free = build(&hub_beam(), &params(&[("J", 1e12)], counts), &Motion::at_rest());
+    let free = build(
+        &hub_beam(),
+        &params(&[("J", 1e12)], counts),
+        &Motion::at_rest(),
+    );
     let fixed_d = prescribed_spin();
     let fixed = build(
         &fixed_d,
@@ -258,7 +269,10 @@ fn infinite_hub_inertia_is_the_prescribed_spin() {
         err = err.max((ua - ub).abs());
         peak = peak.max(ub.abs());
     }
-    eprintln!("J = 1e12 vs prescribed spin: max |tip_u2 diff| / peak = {:e}", err / peak);
+    eprintln!(
+        "J = 1e12 vs prescribed spin: max |tip_u2 diff| / peak = {:e}",
+        err / peak
+    );
     // Tolerance 1e-8 relative to the peak: J = 1e12 changes w3 by ~1e-12,
     // the rest is the integrators' tolerance (rtol 1e-11).
     assert!(err < 1e-8 * peak, "{err:e} of {peak:e}");
@@ -342,7 +356,10 @@ fn energy(sys: &GenericSystem<BoundMotion>, y: &DVector<f64>) -> f64 {
 fn energy_balance(amplitude: f64) -> (f64, f64) {
     let counts = [1, 2, 0];
     let p = params(&[("J", 10.0)], counts);
-    let motion = Motion::at_rest().with("T", Profile::sine(amplitude, std::f64::consts::FRAC_PI_2, 0.0));
+    let motion = Motion::at_rest().with(
+        "T",
+        Profile::sine(amplitude, std::f64::consts::FRAC_PI_2, 0.0),
+    );
     let sys = build(&hub_beam(), &p, &motion);
     let n = sys.coordinate_count();
     let y0 = DVector::zeros(2 * n);
@@ -365,7 +382,11 @@ fn energy_balance(amplitude: f64) -> (f64, f64) {
         let de = energy(&sys, &sol.states[k]) - e0;
         worst = worst.max((de - work).abs());
     }
-    let peak = sol.states.iter().map(|y| energy(&sys, y)).fold(0.0, f64::max);
+    let peak = sol
+        .states
+        .iter()
+        .map(|y| energy(&sys, y))
+        .fold(0.0, f64::max);
     (worst, peak)
 }
 
@@ -394,17 +415,32 @@ fn refusals() {
     let n = sys.coordinate_count();
     let mut y0 = DVector::zeros(2 * n);
     y0[2 * n - 1] = 1.0;
-    let e = solve(&sys, 0.0, &y0, &[1.0], &SolverOptions::with_method(Method::Magnus4))
-        .err()
-        .unwrap();
-    assert!(e.error.to_string().contains("is_affine() == false"), "{}", e.error);
+    let e = solve(
+        &sys,
+        0.0,
+        &y0,
+        &[1.0],
+        &SolverOptions::with_method(Method::Magnus4),
+    )
+    .err()
+    .unwrap();
+    assert!(
+        e.error.to_string().contains("is_affine() == false"),
+        "{}",
+        e.error
+    );
     // A second derivative of a free speed is refused by name.
     let mut d = hub_beam();
     let eq = d.equations.len() - 1;
     let term = d.equations[eq]
         .terms
         .iter_mut()
-        .find(|t| t.motion.terms.iter().any(|m| m.factors.iter().any(|(s, _)| s.signal == 2)))
+        .find(|t| {
+            t.motion
+                .terms
+                .iter()
+                .any(|m| m.factors.iter().any(|(s, _)| s.signal == 2))
+        })
         .unwrap();
     for m in &mut term.motion.terms {
         for (s, _) in &mut m.factors {
@@ -413,9 +449,13 @@ fn refusals() {
             }
         }
     }
-    let e = GenericSystem::new(&d, &params(&[], [1, 1, 0]), |_t: f64, _v: &mut [[f64; 2]]| {})
-        .err()
-        .unwrap();
+    let e = GenericSystem::new(
+        &d,
+        &params(&[], [1, 1, 0]),
+        |_t: f64, _v: &mut [[f64; 2]]| {},
+    )
+    .err()
+    .unwrap();
     assert!(matches!(e, GenericError::FreeSpeed { .. }), "{e}");
     assert!(e.to_string().contains("`w3`"), "{e}");
 }

@@ -142,6 +142,8 @@ fn scalar_system(terms: Vec<Term>) -> DerivedSystem {
             }],
         }],
         order: 3,
+        free_speeds: vec![],
+        inputs: vec![],
     }
 }
 
@@ -519,6 +521,8 @@ fn every_kind() -> DerivedSystem {
             ],
         }],
         order: 3,
+        free_speeds: vec![],
+        inputs: vec![],
     }
 }
 

@@ -97,16 +97,13 @@ impl ProductTerm {
 
     /// `d/d y[n + a]` of [`Self::free_scalar`] for its factor `f`.
     fn free_partial(&self, f: usize, n: usize, y: &[f64]) -> f64 {
-        self.free
-            .iter()
-            .enumerate()
-            .fold(1.0, |acc, (g, &(a, p))| {
-                if g == f {
-                    acc * f64::from(p) * y[n + a].powi(p as i32 - 1)
-                } else {
-                    acc * y[n + a].powi(p as i32)
-                }
-            })
+        self.free.iter().enumerate().fold(1.0, |acc, (g, &(a, p))| {
+            if g == f {
+                acc * f64::from(p) * y[n + a].powi(p as i32 - 1)
+            } else {
+                acc * y[n + a].powi(p as i32)
+            }
+        })
     }
 
     /// `sum_{jkl} T[i, j, k, l] v0_j v1_k v2_l` for row `i`.
