@@ -87,6 +87,10 @@ enum Command {
         /// model must be accurate to order 3 (`hdv` is, `cl` is not).
         #[arg(long)]
         linearization_error: bool,
+        /// Also draw the run: one panel per output over time, written to
+        /// STEM.png and STEM.svg (after the rows, from the rows computed).
+        #[arg(long, value_name = "STEM")]
+        plot: Option<PathBuf>,
     },
     /// Reproduce the seed paper's five scenes (spin-up with Ts = 240 s and
     /// Ts = 15 s), each with CL and HDV: CSVs, plots (PNG, SVG) and
@@ -183,7 +187,13 @@ fn main() -> ExitCode {
             scene,
             output,
             linearization_error,
-        } => commands::simulate::run(&scene, output.as_deref(), linearization_error),
+            plot,
+        } => commands::simulate::run(
+            &scene,
+            output.as_deref(),
+            linearization_error,
+            plot.as_deref(),
+        ),
         Command::Reproduce { out, jobs, quick } => commands::reproduce::run(&out, jobs, quick),
         Command::Audit {
             model,

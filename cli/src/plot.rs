@@ -1,5 +1,6 @@
 //! Plots in the style of the seed paper's Figs. 3-7: tip transverse
-//! displacement against time, CL dashed, HDV solid, as PNG and SVG.
+//! displacement against time, CL dashed, HDV solid, as PNG and SVG; and
+//! one panel per output of a run (`kanegen simulate --plot`).
 //!
 //! Text is drawn with DejaVu Sans, embedded in the binary (Bitstream Vera /
 //! DejaVu licence, which permits bundling; see `cli/assets/`), so no system
@@ -92,6 +93,109 @@ pub fn write_png_and_svg(fig: &Figure<'_>, stem: &Path) -> Result<(), String> {
     }
     kanegen_engine::output::write(&svg_path, svg.as_bytes())
         .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
+}
+
+/// One panel of [`write_panels`]: an output's history.
+#[derive(Clone, Debug)]
+pub struct Panel<'a> {
+    /// The axis label (the output's name, with its unit if known).
+    pub label: String,
+    /// Values at the run's output times.
+    pub values: &'a [f64],
+}
+
+/// Write one panel per output, stacked over a shared time axis, as PNG
+/// (`stem.png`) and SVG (`stem.svg`), each atomically. Outputs of different
+/// kinds (a hub angle, a rate, a tip deflection) get their own scales.
+///
+/// # Errors
+/// A message naming the file that could not be drawn or written.
+pub fn write_panels(
+    title: &str,
+    times: &[f64],
+    panels: &[Panel<'_>],
+    stem: &Path,
+) -> Result<(), String> {
+    register_font();
+    let size = (
+        1000,
+        40 + 260 * u32::try_from(panels.len().max(1)).unwrap_or(1),
+    );
+    let png = stem.with_extension("png");
+    let tmp = AtomicPath::new(&png);
+    {
+        let root = BitMapBackend::new(tmp.path(), size).into_drawing_area();
+        draw_panels(&root, title, times, panels)
+            .map_err(|e| format!("{}: cannot draw: {e}", png.display()))?;
+        root.present()
+            .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
+    }
+    tmp.commit()
+        .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
+    let svg_path = stem.with_extension("svg");
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        draw_panels(&root, title, times, panels)
+            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
+        root.present()
+            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
+    }
+    kanegen_engine::output::write(&svg_path, svg.as_bytes())
+        .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
+}
+
+fn draw_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    times: &[f64],
+    panels: &[Panel<'_>],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 24))?;
+    let t_end = times.last().copied().filter(|t| *t > 0.0).unwrap_or(1.0);
+    let areas = root.split_evenly((panels.len().max(1), 1));
+    for (k, (panel, area)) in panels.iter().zip(&areas).enumerate() {
+        let finite = || panel.values.iter().copied().filter(|v| v.is_finite());
+        let (lo, hi) = finite().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            let pad = 0.05 * (hi - lo);
+            (lo - pad, hi + pad)
+        } else if lo.is_finite() {
+            (lo - 1.0, lo + 1.0)
+        } else {
+            (-1.0, 1.0)
+        };
+        let mut chart = ChartBuilder::on(area)
+            .margin(10)
+            .x_label_area_size(if k + 1 == panels.len() { 45 } else { 20 })
+            .y_label_area_size(90)
+            .build_cartesian_2d(0.0..t_end, lo..hi)?;
+        chart
+            .configure_mesh()
+            .x_desc(if k + 1 == panels.len() {
+                "time t (s)"
+            } else {
+                ""
+            })
+            .y_desc(panel.label.as_str())
+            .label_style(("sans-serif", 15))
+            .axis_desc_style(("sans-serif", 17))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()?;
+        let points = times
+            .iter()
+            .zip(panel.values)
+            .filter(|(_, v)| v.is_finite())
+            .map(|(t, v)| (*t, *v));
+        chart.draw_series(LineSeries::new(
+            points,
+            COLOURS[(2 * k) % COLOURS.len()].stroke_width(2),
+        ))?;
+    }
+    Ok(())
 }
 
 /// Cut a polyline where it leaves `|y| <= limit`: the points inside, with the

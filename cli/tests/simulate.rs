@@ -332,3 +332,28 @@ fn linearization_error_refusals() {
         );
     }
 }
+
+/// `--plot STEM` writes STEM.png and STEM.svg, one panel per wanted output,
+/// and leaves the rows as they are.
+#[test]
+fn plot_has_one_panel_per_output() {
+    let d = dir("plot");
+    let scene = lateral("hdv").replace(
+        "outputs = [\"tip_u2\"]",
+        "outputs = [\"tip_u1\", \"tip_u2\"]",
+    );
+    std::fs::write(d.join("a.toml"), &scene).unwrap();
+    let o = kanegen(&["simulate", "a.toml", "-o", "a.csv", "--plot", "fig"], &d);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let png = std::fs::read(d.join("fig.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let svg = std::fs::read_to_string(d.join("fig.svg")).unwrap();
+    assert!(svg.contains("tip_u1 (m)") && svg.contains("tip_u2 (m)"));
+    assert!(svg.contains("time t (s)"));
+    let plain = kanegen(&["simulate", "a.toml", "-o", "b.csv"], &d);
+    assert!(plain.status.success());
+    assert_eq!(
+        std::fs::read(d.join("a.csv")).unwrap(),
+        std::fs::read(d.join("b.csv")).unwrap()
+    );
+}

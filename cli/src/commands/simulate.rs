@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use kanegen_engine::output::AtomicFile;
-use kanegen_engine::{CsvSink, Scene, Stop, linearization, simulate};
+use kanegen_engine::{CsvSink, RowSink, Scene, Stop, linearization, simulate};
 
-use crate::CliError;
+use crate::{CliError, plot};
 
 /// Run one scene and stream its CSV (to `output`, or standard output) row
 /// by row as it is computed.
@@ -28,8 +28,10 @@ pub fn run(
     scene_path: &Path,
     output: Option<&Path>,
     linearization_error: bool,
+    plot: Option<&Path>,
 ) -> Result<(), CliError> {
     let scene = Scene::load(scene_path)?;
+    let mut kept = Kept::default();
     if linearization_error {
         // Refuse before the run, not after it.
         linearization::higher_order_scene(&scene)?;
@@ -42,7 +44,14 @@ pub fn run(
             let cannot =
                 |e: std::io::Error| CliError::new(format!("{}: cannot write: {e}", path.display()));
             let mut sink = CsvSink::new(file, wanted);
-            let summary = simulate(&scene, &mut sink, &|_| {})?;
+            let summary = simulate(
+                &scene,
+                &mut Tee {
+                    sink: &mut sink,
+                    kept: plot.map(|_| &mut kept),
+                },
+                &|_| {},
+            )?;
             let file = sink.finish().map_err(cannot)?;
             if matches!(summary.stop, Some(Stop::SolverFailed { .. })) {
                 let inc = incomplete_path(path);
@@ -57,7 +66,14 @@ pub fn run(
         None => {
             let stdout = std::io::stdout().lock();
             let mut sink = CsvSink::new(stdout, wanted);
-            let summary = simulate(&scene, &mut sink, &|_| {})?;
+            let summary = simulate(
+                &scene,
+                &mut Tee {
+                    sink: &mut sink,
+                    kept: plot.map(|_| &mut kept),
+                },
+                &|_| {},
+            )?;
             drop(
                 sink.finish()
                     .map_err(|e| CliError::new(format!("standard output: {e}")))?,
@@ -65,6 +81,11 @@ pub fn run(
             (summary, None)
         }
     };
+    if let Some(stem) = plot {
+        // The rows are written; a plot is drawn from whatever ran, also up
+        // to a divergence or a solver failure.
+        draw(&scene, &summary.model, &kept, stem)?;
+    }
     if summary.methods.len() > 1 {
         eprintln!(
             "note: method \"auto\" ran {} (Hairer's stiffness test fired)",
@@ -105,6 +126,67 @@ pub fn run(
             vec![message.clone()],
         )),
     }
+}
+
+/// The rows of a run, kept for its plot.
+#[derive(Default)]
+struct Kept {
+    names: Vec<String>,
+    times: Vec<f64>,
+    columns: Vec<Vec<f64>>,
+}
+
+/// A sink that forwards every row and keeps a copy when asked.
+struct Tee<'a, S: RowSink> {
+    sink: &'a mut S,
+    kept: Option<&'a mut Kept>,
+}
+
+impl<S: RowSink> RowSink for Tee<'_, S> {
+    fn begin(&mut self, outputs: &[String]) -> std::io::Result<()> {
+        if let Some(k) = self.kept.as_deref_mut() {
+            k.names = outputs.to_vec();
+            k.columns = vec![Vec::new(); outputs.len()];
+        }
+        self.sink.begin(outputs)
+    }
+
+    fn row(&mut self, t: f64, values: &[f64]) -> std::io::Result<()> {
+        if let Some(k) = self.kept.as_deref_mut() {
+            k.times.push(t);
+            for (c, v) in k.columns.iter_mut().zip(values) {
+                c.push(*v);
+            }
+        }
+        self.sink.row(t, values)
+    }
+}
+
+/// `STEM.png` and `STEM.svg`: one panel per wanted output (the CSV's
+/// columns), tip displacements in m, free speeds and angles in the units of
+/// the description.
+fn draw(scene: &Scene, model: &str, kept: &Kept, stem: &Path) -> Result<(), CliError> {
+    let wanted = &scene.solve.outputs;
+    let panels: Vec<plot::Panel<'_>> = kept
+        .names
+        .iter()
+        .zip(&kept.columns)
+        .filter(|(n, _)| wanted.is_empty() || wanted.contains(n))
+        .map(|(n, c)| plot::Panel {
+            label: if n.starts_with("tip_") {
+                format!("{n} (m)")
+            } else {
+                n.clone()
+            },
+            values: c,
+        })
+        .collect();
+    // A description path is shown by its file name.
+    let model = Path::new(model)
+        .file_name()
+        .map_or_else(|| model.to_string(), |n| n.to_string_lossy().into_owned());
+    let title = format!("{} ({model})", scene.file);
+    plot::write_panels(&title, &kept.times, &panels, stem).map_err(CliError::new)
 }
 
 /// `OUT.csv` -> `OUT.incomplete.csv`.
