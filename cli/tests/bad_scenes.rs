@@ -340,7 +340,7 @@ fn free_speeds_and_inputs_inventory() {
                 "output_every = 0.1",
                 "output_every = 0.1\noutputs = [\"w4\"]",
             ),
-            "error: bad.toml:22:12: `solve.outputs`: unknown output \"w4\", expected one of \"tip_u1\", \"tip_u2\", \"tip_u3\", \"w3\", \"theta3\"",
+            "error: bad.toml:22:12: `solve.outputs`: unknown output \"w4\", expected one of \"w3\", \"theta3\", \"tip_u1\", \"tip_u2\", \"tip_u3\"",
         ),
         (
             edit("value = 63.2", "rate = 63.2"),

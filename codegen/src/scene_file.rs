@@ -86,8 +86,8 @@
 //!   [`Scene::signal`] and [`Scene::profiles`].
 //! - `[initial]` also takes each free speed and its angle:
 //!   [`Initial::free`], [`Scene::initial_free`].
-//! - `solve.outputs` may also name them; their columns follow the model's
-//!   outputs (each speed before its angle), and without `solve.outputs`
+//! - `solve.outputs` may also name them; their columns come before the
+//!   model's outputs (each speed before its angle), and without `solve.outputs`
 //!   every output, speed and angle is written.
 //! - A free speed or angle in `[motion]` or `[inputs]` is an error at the key
 //!   (its value is a state: "set its initial value in `[initial]` instead"),
@@ -452,11 +452,11 @@ pub struct Solve {
     pub step: Option<f64>,
     /// Output interval, s.
     pub output_every: f64,
-    /// Wanted outputs by name, in the model's output order (the CSV column
-    /// order), then the free speeds and angles wanted (`w3`, `theta3`: each
-    /// speed before its angle, in the order of
-    /// [`DerivedSystem::free_speeds`]), each column named by its output.
-    /// Without `solve.outputs`, all of them.
+    /// Wanted outputs by name, in the CSV column order: first the free
+    /// speeds and angles wanted (`w3`, `theta3`: each speed before its
+    /// angle, in the order of [`DerivedSystem::free_speeds`]), then the
+    /// model's outputs in the model's order, each column named by its
+    /// output. Without `solve.outputs`, all of them.
     pub outputs: Vec<String>,
 }
 
@@ -1332,9 +1332,13 @@ impl Ctx<'_> {
             &s.output_every,
             "output interval in s",
         )?;
-        // the model's outputs, then each free speed and its angle
-        let mut output_names: Vec<String> = system.outputs.iter().map(|o| o.name.clone()).collect();
-        output_names.extend(free.iter().flat_map(|(w, a)| [w.clone(), a.clone()]));
+        // each free speed and its angle (the rigid motion), then the
+        // model's outputs
+        let mut output_names: Vec<String> = free
+            .iter()
+            .flat_map(|(w, a)| [w.clone(), a.clone()])
+            .collect();
+        output_names.extend(system.outputs.iter().map(|o| o.name.clone()));
         let outputs = match &s.outputs {
             None => output_names.clone(),
             Some(list) => {
@@ -1943,8 +1947,8 @@ output_every = 0.1
         assert_eq!(s.initial.get("w3"), 3.0);
         assert_eq!(s.initial.get("theta3"), 0.0);
         assert_eq!(s.initial.values, [("tip_u2".to_string(), 0.1)]);
-        // Columns: the model's outputs, then each free speed and its angle.
-        assert_eq!(s.solve.outputs, ["tip_u2", "w3", "theta3"]);
+        // Columns: each free speed and its angle, then the model's outputs.
+        assert_eq!(s.solve.outputs, ["w3", "theta3", "tip_u2"]);
         assert_eq!(s.constant("J"), Some(10.0));
 
         // Defaults: an input left out is zero, the states start at zero,
@@ -1958,7 +1962,7 @@ output_every = 0.1
         );
         assert_eq!(
             s.solve.outputs,
-            ["tip_u1", "tip_u2", "tip_u3", "w3", "theta3"]
+            ["w3", "theta3", "tip_u1", "tip_u2", "tip_u3"]
         );
 
         // Prescribed signals stay in [motion] beside the inputs.
@@ -2051,7 +2055,7 @@ output_every = 0.1
         let j_tot = j + rho * ((r + l).powi(3) - r.powi(3)) / 3.0;
         assert!((j_tot - 473.0).abs() < 1e-9, "{j_tot}");
         assert!((118.25 * 2.0f64.powi(2) / j_tot - 1.0).abs() < 1e-12);
-        assert_eq!(s.solve.outputs, ["tip_u2", "w3", "theta3"]);
+        assert_eq!(s.solve.outputs, ["w3", "theta3", "tip_u2"]);
         assert_eq!(
             s.initial_free(),
             [("w3".to_string(), 0.0), ("theta3".to_string(), 0.0)]
@@ -2176,7 +2180,7 @@ output_every = 0.1
         let e = located(hub("", "", "", r#"outputs = ["omega"]"#), "solve.outputs");
         assert_eq!(
             e,
-            "hub.toml:24:12: `solve.outputs`: unknown output \"omega\", expected one of \"tip_u1\", \"tip_u2\", \"tip_u3\", \"w3\", \"theta3\""
+            "hub.toml:24:12: `solve.outputs`: unknown output \"omega\", expected one of \"w3\", \"theta3\", \"tip_u1\", \"tip_u2\", \"tip_u3\""
         );
         assert_eq!(
             hub("", "", "", r#"outputs = ["theta3"]"#)

@@ -841,7 +841,7 @@ pub fn simulate_with(
     let mut buf = vec![0.0; names.len()];
     let y0 = initial_state(scene, &assembled, &mut buf)?;
     let (_, options) = solver_options(scene, assembled.time_invariant, sys.is_affine())?;
-    let model_outputs = names.len() - 2 * sys.free_coordinates().len();
+    let free_outputs = 2 * sys.free_coordinates().len();
 
     let limit = scene.beam.length;
     let mut summary = Summary {
@@ -862,11 +862,12 @@ pub fn simulate_with(
                 reason: "the tip displacement is no longer finite".into(),
             });
         }
-        // The model's outputs only: the free speeds and angles that follow
-        // them are no displacements.
-        let (k, v) = out[..model_outputs]
+        // The model's outputs only: the free speeds and angles before them
+        // are no displacements.
+        let (k, v) = out
             .iter()
             .enumerate()
+            .skip(free_outputs)
             .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))?;
         (v.abs() > limit).then(|| Stop::Diverged {
             time: t,

@@ -24,7 +24,7 @@ fn hub_slew_turns_by_the_rigid_body_estimate() {
     let h = run(&slew(), &|_| {}).unwrap();
     assert!(h.stop.is_none(), "{:?}", h.stop);
     let names: Vec<&str> = h.outputs.iter().map(String::as_str).collect();
-    assert_eq!(&names[names.len() - 2..], &["w3", "theta3"]);
+    assert_eq!(&names[..2], &["w3", "theta3"]);
     let theta = column(&h, "theta3");
     let w3 = column(&h, "w3");
     // After the slew (t >= 4 s) the total angular momentum is zero (the two

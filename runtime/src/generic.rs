@@ -22,8 +22,8 @@
 //! coordinates, in `free_speeds` order: `q = [elastic.., angles..]`, `y =
 //! [q; qdot]`, so the speed's value is its angle's rate, `w3 = y[n +
 //! index]` ([`GenericSystem::free_coordinates`]). Its equation is the row
-//! of its angle. The outputs are the model's, then each free speed's name
-//! and its angle's name (`w3`, `theta3`). A free speed's signal is never
+//! of its angle. The outputs are each free speed's name and its angle's
+//! name (`w3`, `theta3`), then the model's. A free speed's signal is never
 //! read from the motion source: its monomials are lowered into state
 //! factors of the polynomial part (see [`poly`], "Free rigid speeds"), so
 //! the system is not affine. Inputs (`DerivedSystem::inputs`) are read
@@ -1259,7 +1259,9 @@ impl<M: MotionSource> GenericSystem<M> {
             }
             outputs.push(eval);
         }
-        // Each free speed's value and angle, after the model's outputs.
+        // Each free speed's value and angle, before the model's outputs
+        // (the rigid motion first, as a scene's CSV orders its columns).
+        let model_outputs = outputs.len();
         for c in &free_coordinates {
             for (name, at) in [(&c.speed, n + c.index), (&c.angle, c.index)] {
                 output_names.push(intern(name));
@@ -1271,6 +1273,8 @@ impl<M: MotionSource> GenericSystem<M> {
                 });
             }
         }
+        output_names.rotate_left(model_outputs);
+        outputs.rotate_left(model_outputs);
         let constant_motion =
             varying.is_empty() && !poly.as_ref().is_some_and(Poly::is_time_varying);
         let time_invariant = params.time_invariant || constant_motion;

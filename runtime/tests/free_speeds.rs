@@ -143,7 +143,7 @@ fn layout_outputs_and_the_hub_row() {
     );
     assert_eq!(free[0].index, 3);
     let names = sys.output_names();
-    assert_eq!(&names[names.len() - 2..], &["w3", "theta3"]);
+    assert_eq!(&names[..2], &["w3", "theta3"]);
     assert!(!sys.is_affine());
 
     // The hub row of the mass matrix against physics.md section 7 (H_1):
