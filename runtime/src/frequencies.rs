@@ -105,6 +105,18 @@ pub enum FrequencyError {
         /// Its degree.
         degree: usize,
     },
+    /// A free speed's equation does not hold at the steady state: the
+    /// motion is not a torque-free steady spin (an input or a prescribed
+    /// signal drives the free speed).
+    #[error(
+        "the free speeds' accelerations at the steady state are {residual:e} (scale {scale:e}): the motion is not a torque-free steady spin, so there is no steady state to linearize about"
+    )]
+    NotSteady {
+        /// `max |dw/dt|` at the steady state.
+        residual: f64,
+        /// The reference acceleration ([`SteadyState::scale`]).
+        scale: f64,
+    },
 }
 
 /// A steady motion: frozen values and rates of named signals, every signal
@@ -1185,4 +1197,492 @@ fn refine(
         v = null_vector(shifted_pencil(k, g, s, scale, false), seed);
     }
     (s, v)
+}
+
+// ---- Free speeds: the steady torque-free spin --------------------------------
+
+/// A motion source whose frozen values can be reset between analyses (the
+/// prescribed signals of a [`FreeSteadyModel`]).
+#[derive(Debug, Default)]
+struct Adjustable(std::sync::RwLock<Vec<[f64; 2]>>);
+
+impl Adjustable {
+    fn set(&self, values: Vec<[f64; 2]>) {
+        match self.0.write() {
+            Ok(mut g) => *g = values,
+            Err(poisoned) => *poisoned.into_inner() = values,
+        }
+    }
+}
+
+impl MotionSource for Adjustable {
+    fn fill(&self, _t: f64, values: &mut [[f64; 2]]) {
+        let g = match self.0.read() {
+            Ok(g) => g,
+            Err(poisoned) => poisoned.into_inner(),
+        };
+        for (k, slot) in values.iter_mut().enumerate() {
+            *slot = g.get(k).copied().unwrap_or_default();
+        }
+    }
+}
+
+/// The steady state of a [`FreeSteadyModel`] at one steady motion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SteadyState {
+    /// The state `y* = [q*; 0]`: the elastic equilibrium `q*`, the free
+    /// angles 0 (nothing depends on them), the elastic rates 0, each free
+    /// speed at its steady value.
+    pub state: DVector<f64>,
+    /// `max |qdd|` of the elastic coordinates left at `y*` (Newton's
+    /// residual).
+    pub elastic_residual: f64,
+    /// `max |dw/dt|` of the free speeds at `y*`: zero (to round-off) when
+    /// the steady spin is torque-free, i.e. the free speeds' equations hold.
+    pub free_residual: f64,
+    /// A reference acceleration for both residuals: `max |A| max(|y*|, 1)`
+    /// with `A` the Jacobian at `y*`.
+    pub scale: f64,
+    /// Newton iterations used.
+    pub iterations: usize,
+}
+
+/// A system with free rigid speeds (a hub of finite inertia), linearized
+/// about its steady torque-free motion: the free speeds held at constant
+/// values, the inputs zero, the other signals frozen as a [`SteadyMotion`]
+/// gives them.
+///
+/// # Steady state
+///
+/// [`FreeSteadyModel::steady_state`]: each free speed at its value in the
+/// motion (a spin `w3 = Omega` is [`SteadyMotion::spin`]`("w3", Omega)`:
+/// the free speed's *value*; a free speed's rate must be zero), `qdot = 0`,
+/// the free angles 0 (their value is irrelevant: nothing depends on an
+/// angle), and `q*` the static equilibrium of the elastic coordinates under
+/// the centrifugal (and base-acceleration) load, by Newton's method on the
+/// elastic accelerations of the generic right-hand side with its analytic
+/// Jacobian (at order 1 the equations are linear in `q`, `K(Omega) q* =
+/// f(Omega)`, one step; the stretch `s*` is nonzero). The free speeds'
+/// equations then hold by themselves (the steady spin is torque-free: the
+/// partial velocity `a3 x p` of every point `p` is normal to its
+/// centripetal acceleration `-Omega^2 p`, term by term in `q`), which is
+/// checked ([`FrequencyError::NotSteady`] otherwise).
+///
+/// # Linearization
+///
+/// The Jacobian of the right-hand side at `y*` (elastic coordinates, free
+/// angles, their rates and the free speeds). A free angle's column is zero
+/// (nothing depends on it): it is dropped with its row (`angle' = speed`),
+/// leaving the system in `[q_elastic, qdot_elastic, w]`. That system has one
+/// zero eigenvalue per free speed (a change of the speed is a neighbouring
+/// steady spin: the conserved angular momentum), which with the dropped
+/// angle makes the double zero eigenvalue of the *rigid-body mode*. The
+/// perturbed speed couples with the in-plane bending (`u2`) modes through
+/// the hub equation (at rest with a light hub: the pinned-free beam).
+///
+/// [`FreeSteadyModel::analyze`] reports each free speed's rigid mode as one
+/// [`Mode`] with eigenvalue 0, frequency 0 and the single field fraction
+/// `(speed name, 1)` (so its [`Mode::dominant_field`] is the speed, `w3`),
+/// first; the elastic modes follow as the eigenvalues of the remaining
+/// first-order system (balanced, real Schur form; shapes by inverse
+/// iteration), with their field fractions over the elastic fields. The
+/// rigid modes do not make the verdict [`Stability::Marginal`]: they are
+/// neutral drifts of the angle. The stiffness eigenvalues of the
+/// [`Analysis`] are those of the elastic block of `K_eff = -M(y*) A_qq`.
+pub struct FreeSteadyModel {
+    sys: GenericSystem<std::sync::Arc<Adjustable>>,
+    motion: std::sync::Arc<Adjustable>,
+    layout: Vec<CoordinateBlock>,
+    free: Vec<crate::generic::FreeCoordinate>,
+    /// Elastic coordinates.
+    ne: usize,
+    /// All coordinates (elastic plus free angles).
+    n: usize,
+    signals: Vec<String>,
+    constants: BTreeMap<String, f64>,
+}
+
+impl MotionSource for std::sync::Arc<Adjustable> {
+    fn fill(&self, t: f64, values: &mut [[f64; 2]]) {
+        self.as_ref().fill(t, values);
+    }
+}
+
+impl std::fmt::Debug for FreeSteadyModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FreeSteadyModel")
+            .field("layout", &self.layout)
+            .field("free", &self.free)
+            .finish_non_exhaustive()
+    }
+}
+
+impl FreeSteadyModel {
+    /// Assemble `system` (which may have free speeds and products of state
+    /// variables) with `params`.
+    ///
+    /// # Errors
+    /// Assembly failures, or no elastic coordinates.
+    pub fn new(
+        system: &DerivedSystem,
+        params: &Parameters,
+    ) -> Result<FreeSteadyModel, FrequencyError> {
+        let motion = std::sync::Arc::new(Adjustable::default());
+        let sys = GenericSystem::new(system, params, motion.clone())?;
+        let layout = sys.coordinate_layout().to_vec();
+        let ne: usize = layout.iter().map(|b| b.count).sum();
+        if ne == 0 {
+            return Err(FrequencyError::NoCoordinates);
+        }
+        Ok(FreeSteadyModel {
+            free: sys.free_coordinates().to_vec(),
+            n: sys.coordinate_count(),
+            signals: sys.signals().to_vec(),
+            layout,
+            ne,
+            sys,
+            motion,
+            constants: params.constants.clone(),
+        })
+    }
+
+    /// The assembled generic system (its motion is the last analyzed one).
+    #[must_use]
+    pub fn system(&self) -> &GenericSystem<impl MotionSource> {
+        &self.sys
+    }
+
+    /// The free speeds' angles (speed, angle, index in `q`).
+    #[must_use]
+    pub fn free_coordinates(&self) -> &[crate::generic::FreeCoordinate] {
+        &self.free
+    }
+
+    /// Number of elastic coordinates.
+    #[must_use]
+    pub fn elastic_count(&self) -> usize {
+        self.ne
+    }
+
+    /// Where each elastic field's coordinates sit in `q`.
+    #[must_use]
+    pub fn layout(&self) -> &[CoordinateBlock] {
+        &self.layout
+    }
+
+    /// `sqrt(EI / (rho L^4))` from the model's constants.
+    #[must_use]
+    pub fn characteristic_frequency(&self, ei: &str) -> Option<f64> {
+        characteristic_frequency(&self.constants, ei)
+    }
+
+    fn jacobian(&self, y: &DVector<f64>) -> DMatrix<f64> {
+        use crate::system::FirstOrderSystem;
+        let mut jac = DMatrix::zeros(2 * self.n, 2 * self.n);
+        self.sys.jacobian_at_inplace(0.0, y, &mut jac);
+        jac
+    }
+
+    fn rhs(&self, y: &DVector<f64>) -> DVector<f64> {
+        use crate::system::FirstOrderSystem;
+        let mut dy = DVector::zeros(2 * self.n);
+        self.sys.rhs_inplace(0.0, y, &mut dy);
+        dy
+    }
+
+    /// Freeze `motion` (prescribed signals) in the system; the free speeds'
+    /// values go into the returned state.
+    fn bind(&self, motion: &SteadyMotion) -> Result<DVector<f64>, FrequencyError> {
+        let values = motion.bind(&self.signals)?.0;
+        let mut y = DVector::zeros(2 * self.n);
+        for f in &self.free {
+            let [value, rate] = motion.get(&f.speed);
+            if rate != 0.0 {
+                return Err(FrequencyError::InvalidInput(format!(
+                    "the free speed `{}` is a state of the system: a steady motion holds it at a value, its rate must be 0 (got {rate})",
+                    f.speed
+                )));
+            }
+            y[self.n + f.index] = value;
+        }
+        self.motion.set(values);
+        Ok(y)
+    }
+
+    /// The steady state at `motion` (see the type's documentation).
+    ///
+    /// # Errors
+    /// An unknown signal, a free speed given a rate, a singular elastic
+    /// stiffness (no unique equilibrium: a critical speed), or Newton's
+    /// method not converging.
+    pub fn steady_state(&self, motion: &SteadyMotion) -> Result<SteadyState, FrequencyError> {
+        let mut y = self.bind(motion)?;
+        let (n, ne) = (self.n, self.ne);
+        let mut iterations = 0;
+        let mut converged = false;
+        for it in 1..=50 {
+            iterations = it;
+            let dy = self.rhs(&y);
+            let r = dy.rows(n, ne).into_owned();
+            let jac = self.jacobian(&y);
+            let sub = jac.view((n, 0), (ne, ne)).into_owned();
+            let step = sub
+                .lu()
+                .solve(&r)
+                .filter(|s| s.iter().all(|x| x.is_finite()))
+                .ok_or_else(|| {
+                    FrequencyError::InvalidInput(
+                        "the elastic stiffness is singular at this steady motion (a critical speed?): no unique equilibrium".into(),
+                    )
+                })?;
+            let qn = y.rows(0, ne).amax();
+            for i in 0..ne {
+                y[i] -= step[i];
+            }
+            if step.amax() <= 1e-14 * qn.max(f64::MIN_POSITIVE) || step.amax() == 0.0 {
+                converged = true;
+                break;
+            }
+        }
+        let dy = self.rhs(&y);
+        let jac = self.jacobian(&y);
+        let scale = jac.amax() * y.amax().max(1.0);
+        let elastic_residual = dy.rows(n, ne).amax();
+        let free_residual = dy.rows(n + ne, n - ne).amax();
+        if !converged && elastic_residual > 1e-10 * scale {
+            return Err(FrequencyError::NotConverged { what: "equilibrium" });
+        }
+        Ok(SteadyState {
+            state: y,
+            elastic_residual,
+            free_residual,
+            scale,
+            iterations,
+        })
+    }
+
+    /// Natural frequencies about the steady state at `motion`, the rigid
+    /// modes first (see the type's documentation).
+    ///
+    /// # Errors
+    /// As [`FreeSteadyModel::steady_state`]; [`FrequencyError::NotSteady`]
+    /// if the free speeds' equations do not hold there; an eigenvalue
+    /// iteration failed.
+    pub fn analyze(
+        &self,
+        motion: &SteadyMotion,
+        options: &EigenOptions,
+    ) -> Result<Analysis, FrequencyError> {
+        let steady = self.steady_state(motion)?;
+        if !(steady.free_residual <= 1e-9 * steady.scale) {
+            return Err(FrequencyError::NotSteady {
+                residual: steady.free_residual,
+                scale: steady.scale,
+            });
+        }
+        let (n, ne) = (self.n, self.ne);
+        let nf = n - ne;
+        let y = &steady.state;
+        let jac = self.jacobian(y);
+        // Kept state components: elastic q, elastic qdot, free speeds.
+        let keep: Vec<usize> = (0..ne).chain(n..2 * n).collect();
+        let m = keep.len();
+        let a_full = DMatrix::from_fn(m, m, |i, j| jac[(keep[i], keep[j])]);
+        // Balance: velocities scaled by c.
+        let c = a_full.view((ne, 0), (m - ne, ne)).amax().sqrt().max(1.0);
+        let mut a = a_full.clone();
+        for i in 0..m {
+            for j in 0..m {
+                let (vi, vj) = (i >= ne, j >= ne);
+                if !vi && vj {
+                    a[(i, j)] *= c;
+                } else if vi && !vj {
+                    a[(i, j)] /= c;
+                }
+            }
+        }
+        if a.iter().any(|x| !x.is_finite()) {
+            return Err(FrequencyError::NotConverged { what: "free-speed" });
+        }
+        let schur = a
+            .clone()
+            .try_schur(f64::EPSILON, 10_000)
+            .ok_or(FrequencyError::NotConverged { what: "free-speed" })?;
+        let mut eigs: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
+        // The rigid modes: the nf eigenvalues nearest zero.
+        eigs.sort_by(|x, y| x.norm().total_cmp(&y.norm()));
+        let rigid_size = eigs.iter().take(nf).map(|s| s.norm()).fold(0.0, f64::max);
+        let rest = eigs.split_off(nf.min(eigs.len()));
+        let smax = rest.iter().map(|s| s.norm()).fold(0.0, f64::max);
+        let im_tol = 1e-10 * smax.max(f64::MIN_POSITIVE);
+        let mut kept: Vec<Complex<f64>> = Vec::new();
+        let mut reals: Vec<f64> = Vec::new();
+        for s in &rest {
+            if s.im > im_tol {
+                kept.push(*s);
+            } else if s.im.abs() <= im_tol {
+                reals.push(s.re);
+            }
+        }
+        reals.sort_by(|x, y| y.total_cmp(x));
+        let n_real = reals.len().div_ceil(2);
+        kept.extend(reals.iter().take(n_real).map(|&r| Complex::new(r, 0.0)));
+
+        let mass = self.sys.mass_matrix_at(y);
+        let mee = symmetric_part(&mass.view((0, 0), (ne, ne)).into_owned());
+        let chol = Cholesky::new(mee.clone()).ok_or(FrequencyError::MassNotDefinite {
+            asymmetry: (&mass - mass.transpose()).amax() / mass.amax().max(f64::MIN_POSITIVE),
+        })?;
+        let ac = a.map(|x| Complex::new(x, 0.0));
+        let mut modes = Vec::with_capacity(kept.len() + nf);
+        for f in &self.free {
+            let mut shape = DVector::zeros(n);
+            shape[f.index] = Complex::new(1.0, 0.0);
+            modes.push(Mode {
+                eigenvalue: Complex::new(0.0, 0.0),
+                frequency: 0.0,
+                growth_rate: 0.0,
+                shape: if options.shapes {
+                    shape
+                } else {
+                    DVector::zeros(0)
+                },
+                field_fractions: vec![(f.speed.clone(), 1.0)],
+            });
+        }
+        for (idx, s) in kept.into_iter().enumerate() {
+            let mut shifted = ac.clone();
+            let shift = s + Complex::new(1e-14, 1e-14) * smax.max(1.0);
+            for i in 0..m {
+                shifted[(i, i)] -= shift;
+            }
+            let x = null_vector(shifted, idx);
+            // q: elastic part as is; a free angle's amplitude is speed / s.
+            let mut q = DVector::from_element(n, Complex::new(0.0, 0.0));
+            for i in 0..ne {
+                q[i] = x[i];
+            }
+            for f in &self.free {
+                let w = x[ne + ne + (f.index - ne)] * c;
+                q[f.index] = if s.norm() > 0.0 {
+                    w / s
+                } else {
+                    Complex::new(0.0, 0.0)
+                };
+            }
+            let imax = (0..ne)
+                .max_by(|&i, &j| q[i].norm().total_cmp(&q[j].norm()))
+                .unwrap_or(0);
+            let p = q[imax];
+            if p.norm() > 0.0 {
+                q /= p;
+            }
+            let field_fractions = fractions_of(&self.layout, &mee, &q);
+            modes.push(Mode {
+                eigenvalue: s,
+                frequency: s.im.abs(),
+                growth_rate: s.re,
+                shape: if options.shapes { q } else { DVector::zeros(0) },
+                field_fractions,
+            });
+        }
+        modes.sort_by(|a, b| {
+            a.frequency
+                .total_cmp(&b.frequency)
+                .then(b.growth_rate.total_cmp(&a.growth_rate))
+        });
+
+        // Effective stiffness of the elastic block: K = -M A_qq.
+        let aqq = jac.view((n, 0), (n, n)).into_owned();
+        let k_eff = -(&mass * aqq);
+        let kee = symmetric_part(&k_eff.view((0, 0), (ne, ne)).into_owned());
+        let l = chol.l();
+        let mut x = kee;
+        let kt = if l.solve_lower_triangular_mut(&mut x) {
+            let mut yt = x.transpose();
+            if l.solve_lower_triangular_mut(&mut yt) {
+                symmetric_part(&yt)
+            } else {
+                DMatrix::from_element(ne, ne, f64::NAN)
+            }
+        } else {
+            DMatrix::from_element(ne, ne, f64::NAN)
+        };
+        let stiff = symmetric_eigen(kt)?;
+        let lam_max = stiff.eigenvalues.amax();
+        let lam_tol = options.stiffness_tolerance * lam_max.max(f64::MIN_POSITIVE);
+        let min_stiffness_eigenvalue = stiff.eigenvalues.min();
+        let negative_stiffness_count = stiff.eigenvalues.iter().filter(|&&l| l < -lam_tol).count();
+
+        let smax_all = modes
+            .iter()
+            .map(|m| m.eigenvalue.norm())
+            .fold(rigid_size, f64::max);
+        let growth_rate = modes
+            .iter()
+            .map(|m| m.growth_rate)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let gtol = options.growth_tolerance * smax_all.max(f64::MIN_POSITIVE);
+        let stability = if growth_rate > gtol {
+            let worst = modes
+                .iter()
+                .max_by(|a, b| a.growth_rate.total_cmp(&b.growth_rate))
+                .map_or(0.0, |m| m.frequency);
+            if worst <= gtol {
+                Stability::Divergence
+            } else {
+                Stability::Flutter
+            }
+        } else if negative_stiffness_count > 0 {
+            Stability::GyroscopicallyStabilized
+        } else {
+            Stability::Stable
+        };
+        let mut layout = self.layout.clone();
+        for f in &self.free {
+            layout.push(CoordinateBlock {
+                field: f.speed.clone(),
+                offset: f.index,
+                count: 1,
+            });
+        }
+        Ok(Analysis {
+            modes,
+            stability,
+            growth_rate,
+            min_stiffness_eigenvalue,
+            negative_stiffness_count,
+            method: EigenMethod::Companion,
+            layout,
+        })
+    }
+}
+
+/// Per elastic field: the fraction of `shape^H M_ee shape` on its diagonal
+/// mass block.
+fn fractions_of(
+    layout: &[CoordinateBlock],
+    mass: &DMatrix<f64>,
+    shape: &DVector<Complex<f64>>,
+) -> Vec<(String, f64)> {
+    let mut parts: Vec<(String, f64)> = layout
+        .iter()
+        .map(|b| {
+            let mut e = 0.0;
+            for i in 0..b.count {
+                for j in 0..b.count {
+                    let (ii, jj) = (b.offset + i, b.offset + j);
+                    e += (shape[ii].conj() * shape[jj]).re * mass[(ii, jj)];
+                }
+            }
+            (b.field.clone(), e.max(0.0))
+        })
+        .collect();
+    let total: f64 = parts.iter().map(|p| p.1).sum();
+    if total > 0.0 {
+        for p in &mut parts {
+            p.1 /= total;
+        }
+    }
+    parts
 }
