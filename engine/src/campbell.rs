@@ -14,7 +14,8 @@ use std::io::Write;
 use std::path::Path;
 
 use kanegen_runtime::frequencies::{
-    Analysis, EigenOptions, SteadyModel, SteadyMotion, characteristic_frequency, steady_spin,
+    Analysis, EigenOptions, FreeSteadyModel, SteadyModel, SteadyMotion, characteristic_frequency,
+    steady_spin,
 };
 use kanegen_runtime::generic::Parameters;
 use kanegen_runtime::ir::DerivedSystem;
@@ -112,6 +113,30 @@ pub struct Sweep {
     pub critical: Option<f64>,
     /// The analysis just above the critical speed.
     pub beyond: Option<Analysis>,
+    /// The model's free speeds (`w3` of `hub-beam.kane`), empty for a
+    /// prescribed-motion model: then each analysis is about the steady
+    /// torque-free spin, its rigid modes first (frequency 0, `field` the
+    /// speed's name), and no critical speed is searched.
+    pub free_speeds: Vec<String>,
+}
+
+/// The analyzer of one model: prescribed motion, or free speeds.
+enum Analyzer {
+    Prescribed(SteadyModel),
+    Free(FreeSteadyModel),
+}
+
+impl Analyzer {
+    fn analyze(
+        &self,
+        motion: &SteadyMotion,
+        opts: &EigenOptions,
+    ) -> Result<Analysis, kanegen_runtime::frequencies::FrequencyError> {
+        match self {
+            Analyzer::Prescribed(m) => m.analyze(motion, opts),
+            Analyzer::Free(m) => m.analyze(motion, opts),
+        }
+    }
 }
 
 /// Parse `START:END:STEP` (END included, to a relative tolerance of 1e-9 of
@@ -221,7 +246,7 @@ fn derive(model: &str, hub: bool) -> Result<DerivedSystem, Error> {
         .map_err(|e| Error::new(format!("model `{model}` with a hub: {e}")))
 }
 
-fn build(system: &DerivedSystem, args: &Request, model: &str) -> Result<SteadyModel, Error> {
+fn build(system: &DerivedSystem, args: &Request, model: &str) -> Result<Analyzer, Error> {
     if args.modes.len() != system.fields.len() {
         let names: Vec<&str> = system.fields.iter().map(|f| f.name.as_str()).collect();
         return Err(Error::new(format!(
@@ -300,7 +325,12 @@ fn build(system: &DerivedSystem, args: &Request, model: &str) -> Result<SteadyMo
         damping_ratios,
         ..Parameters::default()
     };
-    SteadyModel::new(system, &params).map_err(|e| Error::new(format!("model `{model}`: {e}")))
+    let analyzer = if system.free_speeds.is_empty() {
+        SteadyModel::new(system, &params).map(Analyzer::Prescribed)
+    } else {
+        FreeSteadyModel::new(system, &params).map(Analyzer::Free)
+    };
+    analyzer.map_err(|e| Error::new(format!("model `{model}`: {e}")))
 }
 
 /// Validate the numeric arguments.
@@ -406,12 +436,22 @@ pub fn compute(args: &Request) -> Result<Computed, Error> {
             .map(|&s| model.analyze(&motion(s * unit), &opts))
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| Error::new(format!("model `{name}`: {e}")))?;
+        let free_speeds: Vec<String> = system
+            .free_speeds
+            .iter()
+            .map(|f| system.signals[usize::from(f.signal)].clone())
+            .collect();
         // The critical speed: where K_eff stops being positive definite,
         // searched up to the top speed (at least 4 x the first frequency).
-        let limit = top.max(4.0 * analyses[0].modes[0].frequency.max(scale));
-        let critical = model
-            .critical_parameter(motion, limit, 512)
-            .map_err(|e| Error::new(format!("model `{name}`: {e}")))?;
+        // Not searched for a model with free speeds.
+        let critical = match &model {
+            Analyzer::Prescribed(m) => {
+                let limit = top.max(4.0 * analyses[0].modes[0].frequency.max(scale));
+                m.critical_parameter(motion, limit, 512)
+                    .map_err(|e| Error::new(format!("model `{name}`: {e}")))?
+            }
+            Analyzer::Free(_) => None,
+        };
         let beyond = match critical {
             Some(c) => Some(
                 model
@@ -430,6 +470,7 @@ pub fn compute(args: &Request) -> Result<Computed, Error> {
             analyses,
             critical,
             beyond,
+            free_speeds,
         });
     }
     Ok(Computed {
@@ -522,7 +563,18 @@ pub fn summary(c: &Computed, args: &Request, stem: Option<&Path>) -> String {
             .analyses
             .first()
             .is_some_and(|a| !a.stability.is_bounded());
+        if !sweep.free_speeds.is_empty() {
+            let _ = writeln!(
+                s,
+                "{}: free speed{} {}: linearized about the steady torque-free spin at each speed (elastic equilibrium under the centrifugal load); the rigid-body mode is written first with frequency 0 (field `{}`); no critical speed searched.",
+                sweep.label,
+                if sweep.free_speeds.len() == 1 { "" } else { "s" },
+                sweep.free_speeds.join(", "),
+                sweep.free_speeds.join("`, `"),
+            );
+        }
         match (&sweep.critical, &sweep.beyond) {
+            _ if !sweep.free_speeds.is_empty() => {}
             (Some(w), Some(b)) => {
                 let _ = writeln!(
                     s,
