@@ -44,7 +44,10 @@ fn dimensionless_frequency_column_at_rest_is_the_cantilever_value() {
 /// and positive, stable.
 #[test]
 fn a_free_hub_writes_its_rigid_mode_at_frequency_zero() {
-    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/models/hub-beam.kane");
+    let model = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/models/hub-beam.kane"
+    );
     let o = Command::new(env!("CARGO_BIN_EXE_kanegen"))
         .args([
             "frequencies",

@@ -568,7 +568,11 @@ pub fn summary(c: &Computed, args: &Request, stem: Option<&Path>) -> String {
                 s,
                 "{}: free speed{} {}: linearized about the steady torque-free spin at each speed (elastic equilibrium under the centrifugal load); the rigid-body mode is written first with frequency 0 (field `{}`); no critical speed searched.",
                 sweep.label,
-                if sweep.free_speeds.len() == 1 { "" } else { "s" },
+                if sweep.free_speeds.len() == 1 {
+                    ""
+                } else {
+                    "s"
+                },
                 sweep.free_speeds.join(", "),
                 sweep.free_speeds.join("`, `"),
             );

@@ -1450,7 +1450,9 @@ impl FreeSteadyModel {
         let elastic_residual = dy.rows(n, ne).amax();
         let free_residual = dy.rows(n + ne, n - ne).amax();
         if !converged && elastic_residual > 1e-10 * scale {
-            return Err(FrequencyError::NotConverged { what: "equilibrium" });
+            return Err(FrequencyError::NotConverged {
+                what: "equilibrium",
+            });
         }
         Ok(SteadyState {
             state: y,

@@ -115,7 +115,13 @@ fn at_rest_a_light_hub_gives_the_pinned_free_beam() {
     // One rigid mode, first, frequency 0, field w3.
     assert_eq!(a.modes[0].dominant_field(), "w3");
     assert_eq!(a.modes[0].frequency, 0.0);
-    assert_eq!(a.modes.iter().filter(|m| m.dominant_field() == "w3").count(), 1);
+    assert_eq!(
+        a.modes
+            .iter()
+            .filter(|m| m.dominant_field() == "w3")
+            .count(),
+        1
+    );
     assert!(a.stability.is_bounded(), "{:?}", a.stability);
 }
 
@@ -152,7 +158,10 @@ fn a_heavy_hub_gives_the_prescribed_spin_frequencies() {
         let fb = b.frequencies();
         assert_eq!(fa.len(), fb.len());
         for (k, (x, y)) in fa.iter().zip(&fb).enumerate() {
-            assert!(((x - y) / y).abs() < 1e-9, "speed {om}, mode {k}: {x} vs {y}");
+            assert!(
+                ((x - y) / y).abs() < 1e-9,
+                "speed {om}, mode {k}: {x} vs {y}"
+            );
         }
         // At rest u2 and u3 are degenerate pairs (either field may win).
         if om > 0.0 {

@@ -57,7 +57,12 @@ pub struct FrequenciesArgs {
     /// (0 for an undamped mode, negative for a growing one; with damping,
     /// `frequency` is the damped one, `omega sqrt(1 - zeta^2)`). The
     /// Campbell diagram is written next to it, with the extensions `.png`
-    /// and `.svg`.
+    /// and `.svg`. A model with a free speed (a hub of inertia `J`, `free
+    /// w3 angle theta3;`) is linearized about its steady torque-free spin
+    /// (the elastic equilibrium under the centrifugal load, the hub angle
+    /// and speed among the perturbations): its rigid-body mode is the first
+    /// row of each speed, with `frequency` 0 and `field` the free speed's
+    /// name (`w3`); no critical speed is searched.
     #[arg(short, long, value_name = "OUT.csv")]
     pub output: Option<PathBuf>,
     /// Where to write the Campbell diagram (`STEM.png`, `STEM.svg`);
