@@ -123,7 +123,7 @@ pub struct Sweep {
 /// The analyzer of one model: prescribed motion, or free speeds.
 enum Analyzer {
     Prescribed(SteadyModel),
-    Free(FreeSteadyModel),
+    Free(Box<FreeSteadyModel>),
 }
 
 impl Analyzer {
@@ -328,7 +328,7 @@ fn build(system: &DerivedSystem, args: &Request, model: &str) -> Result<Analyzer
     let analyzer = if system.free_speeds.is_empty() {
         SteadyModel::new(system, &params).map(Analyzer::Prescribed)
     } else {
-        FreeSteadyModel::new(system, &params).map(Analyzer::Free)
+        FreeSteadyModel::new(system, &params).map(|m| Analyzer::Free(Box::new(m)))
     };
     analyzer.map_err(|e| Error::new(format!("model `{model}`: {e}")))
 }

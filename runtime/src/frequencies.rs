@@ -1476,7 +1476,7 @@ impl FreeSteadyModel {
         options: &EigenOptions,
     ) -> Result<Analysis, FrequencyError> {
         let steady = self.steady_state(motion)?;
-        if !(steady.free_residual <= 1e-9 * steady.scale) {
+        if steady.free_residual.is_nan() || steady.free_residual > 1e-9 * steady.scale {
             return Err(FrequencyError::NotSteady {
                 residual: steady.free_residual,
                 scale: steady.scale,
