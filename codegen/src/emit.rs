@@ -42,14 +42,26 @@ use std::collections::{BTreeMap, BTreeSet};
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum EmitError {
-    /// The model has free rigid speeds, which the emitted kernels do not
-    /// handle yet.
-    #[error("model `{model}`: free speeds are not supported by emit (free: {speeds})")]
+    /// The model has free rigid speeds, which the C export does not handle
+    /// (the Rust kernels do).
+    #[error("model `{model}`: free speeds are not supported by the C export (free: {speeds}); use the Rust kernels (build.rs)")]
     FreeSpeeds {
         /// Model name.
         model: String,
         /// The free speeds' names.
         speeds: String,
+    },
+    /// A system with free speeds that the free-speed kernels cannot emit
+    /// (run-time beam properties, run-time constant signals, a use of a
+    /// free speed that is not linear in the accelerations).
+    #[error("model `{model}` (free speeds {speeds}): {message}")]
+    FreeSpeedKernel {
+        /// Model name.
+        model: String,
+        /// The free speeds' names.
+        speeds: String,
+        /// What cannot be emitted.
+        message: String,
     },
     /// A term multiplying accelerations has a motion-dependent factor.
     #[error("model `{model}`: {term}: a mass term must have a constant motion factor")]
@@ -331,10 +343,14 @@ pub fn product_tensors(
             .ok_or_else(|| GenericError::UnknownField { field: name.into() })
     };
     let mut out = Vec::new();
+    let free_names = kanegen_runtime::ir::free_speed_names(system);
     for (e, family) in system.equations.iter().enumerate() {
-        if count(&family.field)? == 0 {
+        // A free speed's equation: one row, kernels without index `I`.
+        let free_row = free_names.contains(&family.field);
+        if !free_row && count(&family.field)? == 0 {
             continue;
         }
+        let row = (!free_row).then_some(family.field.as_str());
         for (t, term) in family.terms.iter().enumerate() {
             if term.products.is_empty() {
                 continue;
@@ -347,12 +363,7 @@ pub fn product_tensors(
             if empty {
                 continue;
             }
-            let tensor = kanegen_runtime::assemble::kernel_tensor(
-                &term.kernel,
-                Some(&family.field),
-                &fields,
-                &ctx,
-            )
+            let tensor = kanegen_runtime::assemble::kernel_tensor(&term.kernel, row, &fields, &ctx)
             .map_err(|source| GenericError::Assemble {
                 equation: e,
                 term: t,
@@ -514,26 +525,26 @@ struct ProductGroup {
     entries: BTreeMap<EntryKey, f64>,
 }
 
-fn ident(name: &str, what: &str) -> Result<Ident, EmitError> {
+pub(crate) fn ident(name: &str, what: &str) -> Result<Ident, EmitError> {
     syn::parse_str::<Ident>(name).map_err(|_| EmitError::BadIdentifier {
         name: name.into(),
         what: what.into(),
     })
 }
 
-fn lit(v: f64) -> TokenStream {
+pub(crate) fn lit(v: f64) -> TokenStream {
     // `{:?}` is the shortest representation that round-trips, and always a
     // valid float literal (`1.0`, `0.1`, `1e-7`, `-3.5e20`).
     let s = format!("{v:?}");
     s.parse().unwrap_or_else(|_| quote!(::core::f64::NAN))
 }
 
-fn usize_lit(v: usize) -> TokenStream {
+pub(crate) fn usize_lit(v: usize) -> TokenStream {
     let l = proc_macro2::Literal::usize_unsuffixed(v);
     quote!(#l)
 }
 
-fn doc(text: &str) -> TokenStream {
+pub(crate) fn doc(text: &str) -> TokenStream {
     let lines: Vec<TokenStream> = text
         .lines()
         .map(|l| {
@@ -1470,12 +1481,12 @@ fn vector_const(v: &[f64]) -> TokenStream {
     quote!(::kanegen_runtime::kernels::vector([#(#xs),*]))
 }
 
-fn smatrix(r: usize, c: usize) -> TokenStream {
+pub(crate) fn smatrix(r: usize, c: usize) -> TokenStream {
     let (r, c) = (usize_lit(r), usize_lit(c));
     quote!(::kanegen_runtime::nalgebra::SMatrix<f64, #r, #c>)
 }
 
-fn svector(r: usize) -> TokenStream {
+pub(crate) fn svector(r: usize) -> TokenStream {
     let r = usize_lit(r);
     quote!(::kanegen_runtime::nalgebra::SVector<f64, #r>)
 }
@@ -1486,10 +1497,7 @@ fn svector(r: usize) -> TokenStream {
 /// See [`EmitError`].
 pub fn emit_kernel(spec: &Specialized, opts: &EmitOptions<'_>) -> Result<EmittedKernel, EmitError> {
     if !spec.system.free_speeds.is_empty() {
-        return Err(EmitError::FreeSpeeds {
-            model: spec.system.model.clone(),
-            speeds: kanegen_runtime::ir::free_speed_names(&spec.system).join(", "),
-        });
+        return crate::emit_free::emit_free_kernel(spec, opts);
     }
     let plan = Plan::new(spec, opts)?;
     let ty = ident(&plan.type_name, "the kernel's type name")?;

@@ -542,6 +542,12 @@ pub fn emit_c(x: &CExport<'_>) -> Result<CSource, EmitError> {
         what,
     })?;
     let up = pf.to_uppercase();
+    if !sys.free_speeds.is_empty() {
+        return Err(EmitError::FreeSpeeds {
+            model,
+            speeds: kanegen_runtime::ir::free_speed_names(sys).join(", "),
+        });
+    }
     let plan = MotionPlan::new(spec)?;
     if let Some(p) = plan.products.first() {
         // The C export is linear for now: a higher-order model's products

@@ -179,6 +179,7 @@ pub mod config;
 pub mod diagnostic;
 pub mod emit;
 pub mod emit_c;
+mod emit_free;
 pub mod models;
 pub mod parse;
 mod plan;

@@ -428,12 +428,6 @@ pub fn specialize(
     scene: &SceneSpec,
     modes: &[(String, usize)],
 ) -> Result<Specialized, SpecializeError> {
-    if !system.free_speeds.is_empty() {
-        return Err(SpecializeError::FreeSpeeds {
-            model: system.model.clone(),
-            speeds: kanegen_runtime::ir::free_speed_names(system).join(", "),
-        });
-    }
     let field_names: Vec<&str> = system.fields.iter().map(|f| f.name.as_str()).collect();
     let fields_list = field_names.join(", ");
     if let Some(signal) = scene.unknown_signals(&system.signals).into_iter().next() {
@@ -462,7 +456,15 @@ pub fn specialize(
             }
         }
     }
-    let classes = scene.classes(&system.signals);
+    let mut classes = scene.classes(&system.signals);
+    // A free speed is a state: never known, whatever the scene says.
+    for fs in &system.free_speeds {
+        if let Some(c) = classes.get_mut(usize::from(fs.signal)) {
+            *c = SignalClass::TimeVarying;
+        }
+    }
+    let free_names = kanegen_runtime::ir::free_speed_names(system);
+    let free_angles: Vec<&str> = system.free_speeds.iter().map(|f| f.angle.as_str()).collect();
     for (f, _) in modes {
         if !field_names.contains(&f.as_str()) {
             return Err(SpecializeError::UnknownField {
@@ -486,7 +488,10 @@ pub fn specialize(
         }
     }
     for o in &scene.outputs {
-        if !system.outputs.iter().any(|x| &x.name == o) {
+        if !system.outputs.iter().any(|x| &x.name == o)
+            && !free_names.contains(o)
+            && !free_angles.contains(&o.as_str())
+        {
             return Err(SpecializeError::UnknownOutput {
                 scene: scene.name.clone(),
                 model: system.model.clone(),
@@ -514,10 +519,27 @@ pub fn specialize(
     let signals = &system.signals;
     let mut dropped = Vec::new();
     let nf = system.fields.len();
-    let index_of = |name: &str| field_names.iter().position(|f| *f == name);
+    // Nodes of the coupling graph: the fields, then the free speeds (whose
+    // equations are kept whatever the scene: the speed is a state).
+    let nn = nf + free_names.len();
+    let index_of = |name: &str| {
+        field_names
+            .iter()
+            .position(|f| *f == name)
+            .or_else(|| free_names.iter().position(|f| f == name).map(|k| nf + k))
+    };
+    // The node of a free speed's signal, if the signal is one.
+    let free_node = |signal: u8| {
+        system
+            .free_speeds
+            .iter()
+            .position(|f| f.signal == signal)
+            .map(|k| nf + k)
+    };
 
-    // Fields without modes.
-    let has_modes: Vec<bool> = counts.iter().map(|c| *c > 0).collect();
+    // Fields without modes (a free speed always has its one row).
+    let mut has_modes: Vec<bool> = counts.iter().map(|c| *c > 0).collect();
+    has_modes.resize(nn, true);
     for (k, f) in system.fields.iter().enumerate() {
         if !has_modes[k] {
             dropped.push(Dropped {
@@ -529,7 +551,7 @@ pub fn specialize(
     }
 
     // 1. Motion substitution, term by term.
-    let mut families: Vec<Vec<Term>> = vec![Vec::new(); nf];
+    let mut families: Vec<Vec<Term>> = vec![Vec::new(); nn];
     for eq in &system.equations {
         let Some(a) = index_of(&eq.field) else {
             continue;
@@ -600,21 +622,32 @@ pub fn specialize(
     // with one factor identically zero vanishes. The excited set is the
     // least fixed point, so a field whose every term needs itself (or
     // another resting field) stays at rest, as in the linear case.
-    let mut forced = vec![false; nf];
+    // A free speed's value in a motion factor is a state factor like a
+    // coordinate: a node of its own, always excited (it is a state that may
+    // start nonzero) and always needed (its equation is kept).
+    let mut forced = vec![false; nn];
     // (a, the other factor fields) per coordinate term.
     let mut couplings: Vec<(usize, BTreeSet<usize>)> = Vec::new();
     for (a, terms) in families.iter().enumerate() {
         for t in terms {
+            let mut fs: BTreeSet<usize> =
+                t.factors().filter_map(|c| index_of(&c.field)).collect();
+            for m in &t.motion.terms {
+                fs.extend(m.factors.iter().filter_map(|(s, _)| free_node(s.signal)));
+            }
             if t.coordinate.is_none() {
                 forced[a] = true;
-                continue;
+                if fs.is_empty() {
+                    continue;
+                }
             }
-            let fs: BTreeSet<usize> = t.factors().filter_map(|c| index_of(&c.field)).collect();
             couplings.push((a, fs));
         }
     }
-    let mut excited: Vec<bool> = (0..nf)
-        .map(|a| has_modes[a] && (forced[a] || scene.starts_nonzero(field_names[a])))
+    let mut excited: Vec<bool> = (0..nn)
+        .map(|a| {
+            a >= nf || (has_modes[a] && (forced[a] || scene.starts_nonzero(field_names[a])))
+        })
         .collect();
     loop {
         let mut changed = false;
@@ -630,7 +663,7 @@ pub fn specialize(
     }
     // feeds[b] = fields a whose equations multiply b's coordinates in a term
     // that can be nonzero (all its factor fields excited).
-    let mut feeds = vec![BTreeSet::new(); nf];
+    let mut feeds = vec![BTreeSet::new(); nn];
     for (a, fs) in &couplings {
         if fs.iter().all(|b| excited[*b]) {
             for &b in fs {
@@ -642,7 +675,7 @@ pub fn specialize(
     }
 
     // Wanted outputs and the fields they read (terms on excited fields only).
-    let mut needed = vec![false; nf];
+    let mut needed: Vec<bool> = (0..nn).map(|a| a >= nf).collect();
     for o in &system.outputs {
         if !scene.wants_output(&o.name) {
             continue;
@@ -657,16 +690,16 @@ pub fn specialize(
             }
         }
     }
-    let mut stack: Vec<usize> = (0..nf).filter(|a| needed[*a]).collect();
+    let mut stack: Vec<usize> = (0..nn).filter(|a| needed[*a]).collect();
     while let Some(a) = stack.pop() {
-        for b in 0..nf {
+        for b in 0..nn {
             if feeds[b].contains(&a) && !needed[b] {
                 needed[b] = true;
                 stack.push(b);
             }
         }
     }
-    let keep: Vec<bool> = (0..nf)
+    let keep: Vec<bool> = (0..nn)
         .map(|a| has_modes[a] && excited[a] && needed[a])
         .collect();
     let field_reason = |b: usize| -> String {
@@ -788,8 +821,8 @@ pub fn specialize(
             equations,
             outputs,
             order: system.order,
-            free_speeds: Vec::new(),
-            inputs: Vec::new(),
+            free_speeds: system.free_speeds.clone(),
+            inputs: system.inputs.clone(),
         },
         modes,
         scene: scene.clone(),
