@@ -104,6 +104,35 @@ fn main() {
         .constants(&BEAM)
         .out_name("hdv3_kernels")
         .compile_or_exit();
+    // Free speeds (issue 14): hub-beam's free hub spin w3 driven by the
+    // input torque T, modes (s, u2, u3) = (1, 2, 0). `slew`: T varies, the
+    // frame's other motion is zero; `coast`: T is zero, w3 is still a state
+    // (its equation and every w3 term are kept); `full`: everything varies.
+    Config::new()
+        .model(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/models/hub-beam.kane"))
+        .modes(&[("s", 1), ("u2", 2), ("u3", 0)])
+        .scene(
+            SceneSpec::at_rest("slew")
+                .free_speed("w3")
+                .input("T", SignalClass::TimeVarying),
+        )
+        .scene(
+            SceneSpec::at_rest("coast")
+                .free_speed("w3")
+                .input("T", SignalClass::Zero),
+        )
+        .scene(SceneSpec::full())
+        .constants(&[
+            ("L", 10.0),
+            ("rho", 1.2),
+            ("EA", 2.8e7),
+            ("EIzz", 1.4e4),
+            ("EIyy", 1.4e4),
+            ("R", 0.5),
+            ("J", 10.0),
+        ])
+        .out_name("hub_kernels")
+        .compile_or_exit();
     // Orders 1 and 3 at 5 modes per field, every signal moving (all three
     // fields kept), for the benches.
     for order in [1, 3] {

@@ -65,6 +65,12 @@ pub mod hdv3 {
     kanegen_runtime::include_kernels!("hdv3_kernels");
 }
 
+/// `hub-beam` kernels (free hub spin `w3`, input torque `T`; issue 14),
+/// modes (1, 2, 0), beam and hub baked: scenes `slew`, `coast`, `full`.
+pub mod hub {
+    kanegen_runtime::include_kernels!("hub_kernels");
+}
+
 /// The unspecialized HDV kernel at order 1, modes (5, 5, 5), for the
 /// benches (next to [`hdv3_bench_5_5_5`]).
 pub mod hdv1_bench_5_5_5 {
