@@ -109,7 +109,10 @@ fn main() {
     // frame's other motion is zero; `coast`: T is zero, w3 is still a state
     // (its equation and every w3 term are kept); `full`: everything varies.
     Config::new()
-        .model(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/models/hub-beam.kane"))
+        .model(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../examples/models/hub-beam.kane"
+        ))
         .modes(&[("s", 1), ("u2", 2), ("u3", 0)])
         .scene(
             SceneSpec::at_rest("slew")

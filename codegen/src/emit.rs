@@ -44,7 +44,9 @@ use std::collections::{BTreeMap, BTreeSet};
 pub enum EmitError {
     /// The model has free rigid speeds, which the C export does not handle
     /// (the Rust kernels do).
-    #[error("model `{model}`: free speeds are not supported by the C export (free: {speeds}); use the Rust kernels (build.rs)")]
+    #[error(
+        "model `{model}`: free speeds are not supported by the C export (free: {speeds}); use the Rust kernels (build.rs)"
+    )]
     FreeSpeeds {
         /// Model name.
         model: String,
@@ -364,11 +366,11 @@ pub fn product_tensors(
                 continue;
             }
             let tensor = kanegen_runtime::assemble::kernel_tensor(&term.kernel, row, &fields, &ctx)
-            .map_err(|source| GenericError::Assemble {
-                equation: e,
-                term: t,
-                source,
-            })?;
+                .map_err(|source| GenericError::Assemble {
+                    equation: e,
+                    term: t,
+                    source,
+                })?;
             out.push(TermTensor {
                 equation: e,
                 term: t,

@@ -173,7 +173,9 @@ pub(crate) fn emit_free_kernel(
                 factors.push((offsets[b], counts[b], c.order));
             }
             if factors.iter().skip(1).any(|f| f.2 == 2) {
-                return Err(fail(format!("{what}: an acceleration beyond the first factor")));
+                return Err(fail(format!(
+                    "{what}: an acceleration beyond the first factor"
+                )));
             }
             // The kernel's values.
             let value: Box<dyn Fn(usize, &[usize]) -> f64> = if term.products.is_empty() {
@@ -243,9 +245,8 @@ pub(crate) fn emit_free_kernel(
                         let mut st = states.clone();
                         st.extend(&l.states);
                         st.sort_unstable();
-                        *entries
-                            .entry((l.group, row0 + i, acc, st))
-                            .or_default() += sign * l.coeff * v;
+                        *entries.entry((l.group, row0 + i, acc, st)).or_default() +=
+                            sign * l.coeff * v;
                     }
                 }
             }
@@ -332,7 +333,13 @@ pub(crate) fn emit_free_kernel(
         quote!(&[#(#xs),*])
     };
     let mq_rows = mq.iter().map(|(g, i, j, st, v)| {
-        let (g, i, j, s, v) = (usize_lit(*g), usize_lit(*i), usize_lit(*j), slice(st), lit(*v));
+        let (g, i, j, s, v) = (
+            usize_lit(*g),
+            usize_lit(*i),
+            usize_lit(*j),
+            slice(st),
+            lit(*v),
+        );
         quote!((#g, #i, #j, #s, #v))
     });
     let r_rows = res.iter().map(|(g, i, st, v)| {
@@ -369,7 +376,10 @@ pub(crate) fn emit_free_kernel(
         let fs: Vec<TokenStream> = g
             .iter()
             .flat_map(|(s, p)| {
-                let (k, d) = (usize_lit(usize::from(s.signal)), usize_lit(usize::from(s.derivative)));
+                let (k, d) = (
+                    usize_lit(usize::from(s.signal)),
+                    usize_lit(usize::from(s.derivative)),
+                );
                 std::iter::repeat_n(quote!(v[#k][#d]), *p as usize)
             })
             .collect();
@@ -414,7 +424,10 @@ pub(crate) fn emit_free_kernel(
     let n_model_l = usize_lit(n_model_out);
     let sig_names = &sys.signals;
     let free_outs = (0..nfree).map(|k| {
-        let (a, b) = (usize_lit(n_model_out + 2 * k), usize_lit(n_model_out + 2 * k + 1));
+        let (a, b) = (
+            usize_lit(n_model_out + 2 * k),
+            usize_lit(n_model_out + 2 * k + 1),
+        );
         let (ys, ya) = (usize_lit(n + n_e + k), usize_lit(n_e + k));
         quote! {
             out[#a] = y[#ys];

@@ -464,7 +464,11 @@ pub fn specialize(
         }
     }
     let free_names = kanegen_runtime::ir::free_speed_names(system);
-    let free_angles: Vec<&str> = system.free_speeds.iter().map(|f| f.angle.as_str()).collect();
+    let free_angles: Vec<&str> = system
+        .free_speeds
+        .iter()
+        .map(|f| f.angle.as_str())
+        .collect();
     for (f, _) in modes {
         if !field_names.contains(&f.as_str()) {
             return Err(SpecializeError::UnknownField {
@@ -630,8 +634,7 @@ pub fn specialize(
     let mut couplings: Vec<(usize, BTreeSet<usize>)> = Vec::new();
     for (a, terms) in families.iter().enumerate() {
         for t in terms {
-            let mut fs: BTreeSet<usize> =
-                t.factors().filter_map(|c| index_of(&c.field)).collect();
+            let mut fs: BTreeSet<usize> = t.factors().filter_map(|c| index_of(&c.field)).collect();
             for m in &t.motion.terms {
                 fs.extend(m.factors.iter().filter_map(|(s, _)| free_node(s.signal)));
             }
@@ -645,9 +648,7 @@ pub fn specialize(
         }
     }
     let mut excited: Vec<bool> = (0..nn)
-        .map(|a| {
-            a >= nf || (has_modes[a] && (forced[a] || scene.starts_nonzero(field_names[a])))
-        })
+        .map(|a| a >= nf || (has_modes[a] && (forced[a] || scene.starts_nonzero(field_names[a]))))
         .collect();
     loop {
         let mut changed = false;

@@ -262,12 +262,10 @@ fn refused_downstream() {
         .iter()
         .map(|f| (f.name.clone(), 2))
         .collect();
-    let e = kanegen::specialize::specialize(&d.system, &scene, &modes).unwrap_err();
-    assert!(
-        e.to_string()
-            .contains("free speeds are not supported by specialize"),
-        "{e}"
-    );
+    // Specialization accepts free speeds (codegen/tests/emit_free.rs): the
+    // free speed's equation is kept.
+    let sp = kanegen::specialize::specialize(&d.system, &scene, &modes).expect("specialize");
+    assert!(sp.system.equations.iter().any(|e| e.field == "w3"));
     let params = kanegen_runtime::generic::Parameters::default();
     let motion = |_t: f64, _v: &mut [[f64; 2]]| {};
     let e = kanegen_runtime::generic::GenericSystem::new(&d.system, &params, motion)

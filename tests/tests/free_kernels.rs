@@ -93,7 +93,10 @@ where
     nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<<K as FirstOrderSystem>::Dim>
         + nalgebra::allocator::Allocator<<K as FirstOrderSystem>::Dim, <K as FirstOrderSystem>::Dim>,
 {
-    assert!(!kernel.is_affine(), "{label}: a free-speed kernel is not affine");
+    assert!(
+        !kernel.is_affine(),
+        "{label}: a free-speed kernel is not affine"
+    );
     let g = reference(motion);
     let map = state_map(coords, &generic_layout(&g));
     let (nn, ng) = (map.len(), 2 * g.coordinate_count());
@@ -107,7 +110,13 @@ where
         for (i, v) in y.iter_mut().enumerate() {
             // Angles and speeds of order 1, coordinates of amplitude aq.
             let free = coords.iter().any(|c| c.0 == "theta3" && (i % n) == c.1);
-            *v = if free { 2.0 } else if i < n { aq } else { 2.0 * aq } * rng.uniform();
+            *v = if free {
+                2.0
+            } else if i < n {
+                aq
+            } else {
+                2.0 * aq
+            } * rng.uniform();
         }
         let mut yg = DVector::zeros(ng);
         for (i, &j) in map.iter().enumerate() {
@@ -177,19 +186,34 @@ fn layout_and_outputs() {
 #[test]
 fn slew_matches_the_generic_path() {
     let m: MotionFn = torque;
-    check("slew", &HubBeamSlew::new(m), &HubBeamSlew::<MotionFn>::COORDINATES, m);
+    check(
+        "slew",
+        &HubBeamSlew::new(m),
+        &HubBeamSlew::<MotionFn>::COORDINATES,
+        m,
+    );
 }
 
 #[test]
 fn coast_matches_the_generic_path() {
     let m: MotionFn = nothing;
-    check("coast", &HubBeamCoast::new(m), &HubBeamCoast::<MotionFn>::COORDINATES, m);
+    check(
+        "coast",
+        &HubBeamCoast::new(m),
+        &HubBeamCoast::<MotionFn>::COORDINATES,
+        m,
+    );
 }
 
 #[test]
 fn full_matches_the_generic_path() {
     let m: MotionFn = everything;
-    check("full", &HubBeamFull::new(m), &HubBeamFull::<MotionFn>::COORDINATES, m);
+    check(
+        "full",
+        &HubBeamFull::new(m),
+        &HubBeamFull::<MotionFn>::COORDINATES,
+        m,
+    );
 }
 
 /// Both integrations converged (`rtol = 1e-10`, `atol = 1e-12`); they differ
