@@ -33,6 +33,9 @@ use std::collections::BTreeMap;
 /// `(group, row, mass column or none, sorted state indices)`.
 type Key = (usize, usize, Option<usize>, Vec<usize>);
 
+/// A term's kernel value at row `i` and the factors' indices.
+type KernelValue<'a> = dyn Fn(usize, &[usize]) -> f64 + 'a;
+
 /// One monomial of a term, lowered.
 struct Lowered {
     coeff: f64,
@@ -178,7 +181,7 @@ pub(crate) fn emit_free_kernel(
                 )));
             }
             // The kernel's values.
-            let value: Box<dyn Fn(usize, &[usize]) -> f64> = if term.products.is_empty() {
+            let value: Box<KernelValue<'_>> = if term.products.is_empty() {
                 let Some(m) = matrices.iter().find(|m| m.equation == e && m.term == t) else {
                     return Err(EmitError::KernelValue {
                         model: model.clone(),
