@@ -268,7 +268,9 @@ pub(crate) fn emit_free_kernel(
             None => res.push((*g, *i, st.clone(), *v)),
         }
     }
-    // Outputs: the model's (wanted) outputs, then each free speed and angle.
+    // Outputs: each free speed and angle (the rigid motion first, as the
+    // generic path and a scene's CSV order them), then the model's (wanted)
+    // outputs.
     let mut out_entries: BTreeMap<(usize, Vec<usize>), f64> = BTreeMap::new();
     let coord_state = |c: &kanegen_runtime::ir::CoordRef, i: usize| {
         field_index(&c.field).map(|b| usize::from(c.order) * n + offsets[b] + i)
@@ -313,12 +315,13 @@ pub(crate) fn emit_free_kernel(
         }
     }
     out_entries.retain(|_, v| *v != 0.0);
-    let n_model_out = sys.outputs.len();
-    let mut out_names: Vec<String> = sys.outputs.iter().map(|o| o.name.clone()).collect();
+    let mut out_names: Vec<String> = Vec::new();
     for (s, f) in speeds.iter().zip(&sys.free_speeds) {
         out_names.push(s.clone());
         out_names.push(f.angle.clone());
     }
+    let n_free_out = out_names.len();
+    out_names.extend(sys.outputs.iter().map(|o| o.name.clone()));
 
     // ---- tokens ----------------------------------------------------------
     let (n_l, nn_l) = (usize_lit(n), usize_lit(nn));
@@ -350,7 +353,7 @@ pub(crate) fn emit_free_kernel(
         quote!((#g, #i, #s, #v))
     });
     let o_rows = out_entries.iter().map(|((o, st), v)| {
-        let (o, s, v) = (usize_lit(*o), slice(st), lit(*v));
+        let (o, s, v) = (usize_lit(n_free_out + *o), slice(st), lit(*v));
         quote!((#o, #s, #v))
     });
     let mass_rows: Vec<TokenStream> = (0..n)
@@ -424,12 +427,12 @@ pub(crate) fn emit_free_kernel(
     let n_coords = usize_lit(coords.len());
     let nfree_l = usize_lit(nfree);
     let n_out = usize_lit(out_names.len());
-    let n_model_l = usize_lit(n_model_out);
+    let n_free_l = usize_lit(n_free_out);
     let sig_names = &sys.signals;
     let free_outs = (0..nfree).map(|k| {
         let (a, b) = (
-            usize_lit(n_model_out + 2 * k),
-            usize_lit(n_model_out + 2 * k + 1),
+            usize_lit(2 * k),
+            usize_lit(2 * k + 1),
         );
         let (ys, ya) = (usize_lit(n + n_e + k), usize_lit(n_e + k));
         quote! {
@@ -697,7 +700,7 @@ pub(crate) fn emit_free_kernel(
             }
 
             fn outputs_inplace(&self, y: &#vec_nn, out: &mut [f64]) {
-                out[..#n_model_l].fill(0.0);
+                out[#n_free_l..].fill(0.0);
                 for &(o, s, v) in Self::OUT {
                     let mut p = v;
                     for &k in s {

@@ -38,7 +38,7 @@ fn planar_one_mode_kernel() {
     let k = &g.kernels[0];
     assert_eq!(k.state_dim, 4);
     assert_eq!(k.fields, [("u2".to_string(), 1), ("theta3".to_string(), 1)]);
-    assert_eq!(k.outputs[k.outputs.len() - 2..], ["w3", "theta3"]);
+    assert_eq!(k.outputs[..2], ["w3", "theta3"]);
     assert!(!k.time_invariant);
     assert_eq!(k.varying, ["T"]);
     let code = &g.files[0].1;
@@ -100,5 +100,5 @@ fn free_outputs_can_be_wanted() {
     let g = config(slew().outputs(&["tip_u2", "w3", "theta3"]))
         .generate()
         .expect("generate");
-    assert_eq!(g.kernels[0].outputs, ["tip_u2", "w3", "theta3"]);
+    assert_eq!(g.kernels[0].outputs, ["w3", "theta3", "tip_u2"]);
 }

@@ -177,7 +177,7 @@ fn layout_and_outputs() {
     assert_eq!(HubBeamSlew::<MotionFn>::STATE_DIM, 8);
     assert_eq!(HubBeamSlew::<MotionFn>::FREE_SPEEDS, [("w3", "theta3", 3)]);
     let o = HubBeamSlew::<MotionFn>::OUTPUT_NAMES;
-    assert_eq!(&o[o.len() - 2..], ["w3", "theta3"]);
+    assert_eq!(&o[..2], ["w3", "theta3"]);
     // With a zero torque, w3 is still a state.
     assert_eq!(HubBeamCoast::<MotionFn>::STATE_DIM, 8);
     assert_eq!(HubBeamCoast::<MotionFn>::FREE_SPEEDS, [("w3", "theta3", 3)]);
