@@ -430,10 +430,7 @@ pub(crate) fn emit_free_kernel(
     let n_free_l = usize_lit(n_free_out);
     let sig_names = &sys.signals;
     let free_outs = (0..nfree).map(|k| {
-        let (a, b) = (
-            usize_lit(2 * k),
-            usize_lit(2 * k + 1),
-        );
+        let (a, b) = (usize_lit(2 * k), usize_lit(2 * k + 1));
         let (ys, ya) = (usize_lit(n + n_e + k), usize_lit(n_e + k));
         quote! {
             out[#a] = y[#ys];

@@ -517,14 +517,6 @@ pub fn assemble_with(scene: &Scene, how: Specialize) -> Result<Assembled, Error>
         .map_err(|e| Error::new(at(&e)))?;
     let motion = motion(scene, &system)?;
     let mut time_invariant = motion.is_time_invariant();
-    // The generator's specialization refuses free speeds (`free speeds are
-    // not supported by specialize`): a model with free speeds runs
-    // unspecialized for now, whatever `how` asks.
-    let how = if system.free_speeds.is_empty() {
-        how
-    } else {
-        Specialize::Off
-    };
     let (system, modes, specialized) = match how {
         Specialize::Off => (system, modes, None),
         Specialize::Scene | Specialize::SceneAllOutputs => {
