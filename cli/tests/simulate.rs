@@ -357,3 +357,45 @@ fn plot_has_one_panel_per_output() {
         std::fs::read(d.join("b.csv")).unwrap()
     );
 }
+
+/// A free-hub run that diverges (a torque far too large for a linearized
+/// beam: the tip passes L within 0.03 s) keeps its rows and names the
+/// loads as a possible cause.
+#[test]
+fn a_diverging_free_hub_run_keeps_its_rows() {
+    let d = dir("hub-diverge");
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/models/hub-beam.kane");
+    let text = format!(
+        r#"model = {:?}
+{BEAM}[constants]
+R = 0.5
+J = 10.0
+[modes]
+axial = 1
+u2 = 2
+u3 = 0
+[inputs]
+T = {{ kind = "constant", value = 1.0e5 }}
+[solve]
+t_end = 5.0
+rtol = 1e-8
+atol = 1e-10
+output_every = 0.01
+outputs = ["w3", "theta3", "tip_u2"]
+"#,
+        model.display().to_string()
+    );
+    std::fs::write(d.join("s.toml"), text).unwrap();
+    let out = kanegen(&["simulate", "s.toml", "-o", "o.csv"], &d);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("diverged at t = ") && err.contains("[inputs]"),
+        "{err}"
+    );
+    let (header, rows) = parse_csv(&std::fs::read_to_string(d.join("o.csv")).unwrap());
+    assert_eq!(header, "t,w3,theta3,tip_u2");
+    assert!(rows.len() >= 2, "the rows before the divergence are kept");
+    let last = rows.last().unwrap();
+    assert!(last[3].abs() > 10.0 && last[0] < 5.0, "{last:?}");
+}

@@ -106,11 +106,19 @@ pub fn run(
                 "warning: the {} model diverged at t = {time} s ({reason}); the rows stop there",
                 summary.model
             );
-            eprintln!(
-                "cause: a motion-dependent stiffness made the linearized system unstable (for CL: a spin \
-                 above the first bending frequency, which CL cannot stiffen against); remedy: use the hdv \
-                 model, or check the motion with `kanegen frequencies`"
-            );
+            if scene.inputs.iter().any(|(_, s)| !s.is_zero()) {
+                eprintln!(
+                    "cause: a tip displacement beyond the beam length is far outside the model's range: the \
+                     applied loads ([inputs]) may be too large for it, or a motion-dependent stiffness made \
+                     it unstable; remedy: lower the loads, or check the steady motion with `kanegen frequencies`"
+                );
+            } else {
+                eprintln!(
+                    "cause: a motion-dependent stiffness made the linearized system unstable (for CL: a spin \
+                     above the first bending frequency, which CL cannot stiffen against); remedy: use the hdv \
+                     model, or check the motion with `kanegen frequencies`"
+                );
+            }
             estimate()
         }
         Some(Stop::SolverFailed { time, message }) => Err(CliError::with_detail(
