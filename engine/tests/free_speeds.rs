@@ -2,7 +2,8 @@
 //! `examples/scenes/hub-slew.toml` (a bang-bang torque slew of the hub of
 //! `hub-beam.kane`) simulates, and the hub turns by the rigid-body
 //! estimate; the exponential methods refuse a free speed in the scene's
-//! words; a free speed's initial value reaches the state.
+//! words; a free speed's initial value reaches the state; the methods for
+//! nonlinear systems agree on it.
 
 use kanegen_engine::Scene;
 use kanegen_engine::run::{Specialize, run, run_with};
@@ -89,4 +90,39 @@ fn initial_spin_is_kept_without_torque() {
     // disturbance, so w3 stays 0.3 to 1e-3 and theta3(1) = 0.3 to 1e-3.
     assert!(w3.iter().all(|w| (w - 0.3).abs() < 1e-3), "{w3:?}");
     assert!((theta.last().unwrap() - 0.3).abs() < 1e-3, "{theta:?}");
+}
+
+/// Every method that integrates non-affine systems runs the free hub and
+/// agrees with Radau5: the first second of the slew at rtol 1e-9, where the
+/// methods' own errors are about 1e-9 of the state's scale (measured over
+/// the whole 6 s at rtol 1e-10: SDIRK4 1.3e-10, DOP853 5.1e-12 from
+/// Radau5). Tolerance 1e-6 of each output's peak.
+#[test]
+fn methods_agree_on_the_free_hub() {
+    let at = |method: &str| {
+        let mut s = slew();
+        s.solve.t_end = 1.0;
+        s.solve.method = method.into();
+        s.solve.rtol = 1e-9;
+        s.solve.atol = 1e-11;
+        let h = run(&s, &|_| {}).unwrap();
+        assert!(h.stop.is_none(), "{method}: {:?}", h.stop);
+        h
+    };
+    let reference = at("radau5");
+    for method in ["sdirk4", "dop853", "auto"] {
+        let h = at(method);
+        for name in ["w3", "theta3", "tip_u2"] {
+            let (a, b) = (column(&reference, name), column(&h, name));
+            let peak = a.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            let diff = a
+                .iter()
+                .zip(&b)
+                .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(
+                diff <= 1e-6 * peak,
+                "{method} {name}: {diff:e} of peak {peak:e}"
+            );
+        }
+    }
 }
