@@ -19,7 +19,6 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-use kanegen_engine::output::AtomicPath;
 use kanegen_engine::sweep::{Metric, Record, Table};
 
 /// The grid of a table: axis values per index and the records by cell.
@@ -96,29 +95,17 @@ fn build(table: &Table, tol: f64) -> Result<Map<'_>, String> {
 /// # Errors
 /// No rows, or a file that cannot be drawn or written (named).
 pub fn write(table: &Table, tol: f64, stem: &Path) -> Result<(), String> {
-    crate::plot::register_font();
     let map = build(table, tol)?;
-    let size = (1100, 760);
-    let png = stem.with_extension("png");
-    let tmp = AtomicPath::new(&png);
-    {
-        let root = BitMapBackend::new(tmp.path(), size).into_drawing_area();
-        draw(&root, &map).map_err(|e| format!("{}: cannot draw: {e}", png.display()))?;
-        root.present()
-            .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
+    crate::plot::write_drawing(&map, (1100, 760), stem)
+}
+
+impl crate::plot::Drawing for Map<'_> {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        draw(root, self)
     }
-    tmp.commit()
-        .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
-    let svg_path = stem.with_extension("svg");
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        draw(&root, &map).map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
-        root.present()
-            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
-    }
-    kanegen_engine::output::write(&svg_path, svg.as_bytes())
-        .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
 }
 
 const VIRIDIS: [(u8, u8, u8); 10] = [

@@ -63,20 +63,38 @@ const COLOURS: [RGBColor; 3] = [
     RGBColor(20, 140, 60),
 ];
 
-/// Write the figure as PNG (`stem.png`) and SVG (`stem.svg`), each
-/// atomically.
+/// A picture drawn the same way on any plotters backend, so that the PNG
+/// and the SVG of every figure come from one drawing function.
+pub(crate) trait Drawing {
+    /// Draw on `root`.
+    ///
+    /// # Errors
+    /// The backend's error.
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>;
+}
+
+/// Write `picture` as PNG (`stem.png`) and SVG (`stem.svg`) of `size`
+/// pixels, each atomically (an existing file is replaced only by a complete
+/// one).
 ///
 /// # Errors
 /// A message naming the file that could not be drawn or written.
-pub fn write_png_and_svg(fig: &Figure<'_>, stem: &Path) -> Result<(), String> {
+pub(crate) fn write_drawing(
+    picture: &impl Drawing,
+    size: (u32, u32),
+    stem: &Path,
+) -> Result<(), String> {
     register_font();
-    let size = (1000, 600);
-
     let png = stem.with_extension("png");
     let tmp = AtomicPath::new(&png);
     {
         let root = BitMapBackend::new(tmp.path(), size).into_drawing_area();
-        draw(&root, fig).map_err(|e| format!("{}: cannot draw: {e}", png.display()))?;
+        picture
+            .draw_on(&root)
+            .map_err(|e| format!("{}: cannot draw: {e}", png.display()))?;
         root.present()
             .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
     }
@@ -87,12 +105,32 @@ pub fn write_png_and_svg(fig: &Figure<'_>, stem: &Path) -> Result<(), String> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        draw(&root, fig).map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
+        picture
+            .draw_on(&root)
+            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
         root.present()
             .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
     }
     kanegen_engine::output::write(&svg_path, svg.as_bytes())
         .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
+}
+
+impl Drawing for Figure<'_> {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        draw(root, self)
+    }
+}
+
+/// Write the figure as PNG (`stem.png`) and SVG (`stem.svg`), each
+/// atomically.
+///
+/// # Errors
+/// A message naming the file that could not be drawn or written.
+pub fn write_png_and_svg(fig: &Figure<'_>, stem: &Path) -> Result<(), String> {
+    write_drawing(fig, (1000, 600), stem)
 }
 
 /// One panel of [`write_panels`]: an output's history.
@@ -116,33 +154,35 @@ pub fn write_panels(
     panels: &[Panel<'_>],
     stem: &Path,
 ) -> Result<(), String> {
-    register_font();
     let size = (
         1000,
         40 + 260 * u32::try_from(panels.len().max(1)).unwrap_or(1),
     );
-    let png = stem.with_extension("png");
-    let tmp = AtomicPath::new(&png);
-    {
-        let root = BitMapBackend::new(tmp.path(), size).into_drawing_area();
-        draw_panels(&root, title, times, panels)
-            .map_err(|e| format!("{}: cannot draw: {e}", png.display()))?;
-        root.present()
-            .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
+    write_drawing(
+        &Panels {
+            title,
+            times,
+            panels,
+        },
+        size,
+        stem,
+    )
+}
+
+/// What [`write_panels`] draws.
+struct Panels<'a> {
+    title: &'a str,
+    times: &'a [f64],
+    panels: &'a [Panel<'a>],
+}
+
+impl Drawing for Panels<'_> {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        draw_panels(root, self.title, self.times, self.panels)
     }
-    tmp.commit()
-        .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
-    let svg_path = stem.with_extension("svg");
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        draw_panels(&root, title, times, panels)
-            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
-        root.present()
-            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
-    }
-    kanegen_engine::output::write(&svg_path, svg.as_bytes())
-        .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
 }
 
 fn draw_panels<DB: DrawingBackend>(

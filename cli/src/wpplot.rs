@@ -3,21 +3,11 @@
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 use std::path::Path;
-use std::sync::Once;
 
-use kanegen_engine::output::AtomicPath;
 use kanegen_engine::workprecision::{Point, Results};
 
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-static REGISTER: Once = Once::new();
-
-fn register_font() {
-    REGISTER.call_once(|| {
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
-    });
-}
+use crate::plot::{Drawing, write_drawing};
 
 const METHODS: [(&str, RGBColor); 7] = [
     ("auto", RGBColor(0, 0, 0)),
@@ -37,31 +27,27 @@ const FLOOR: f64 = 1e-16;
 /// # Errors
 /// A message naming the file that could not be drawn or written.
 pub fn write(res: &Results, scene: &str, title: &str, dir: &Path) -> Result<(), String> {
-    register_font();
-    let stem = dir.join(format!("wp-{scene}"));
-    let size = (1400, 640);
-    let png = stem.with_extension("png");
-    let tmp = AtomicPath::new(&png);
-    {
-        let root = BitMapBackend::new(tmp.path(), size).into_drawing_area();
-        draw(&root, res, scene, title)
-            .map_err(|e| format!("{}: cannot draw: {e}", png.display()))?;
-        root.present()
-            .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
+    write_drawing(
+        &Wp { res, scene, title },
+        (1400, 640),
+        &dir.join(format!("wp-{scene}")),
+    )
+}
+
+/// What [`write`] draws.
+struct Wp<'a> {
+    res: &'a Results,
+    scene: &'a str,
+    title: &'a str,
+}
+
+impl Drawing for Wp<'_> {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        draw(root, self.res, self.scene, self.title)
     }
-    tmp.commit()
-        .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
-    let svg_path = stem.with_extension("svg");
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        draw(&root, res, scene, title)
-            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
-        root.present()
-            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
-    }
-    kanegen_engine::output::write(&svg_path, svg.as_bytes())
-        .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
 }
 
 /// Decade bounds around the finite positive values.

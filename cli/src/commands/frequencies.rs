@@ -7,13 +7,11 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::Once;
 
 use kanegen_engine::campbell::{Computed, Request, Sweep, compute, summary, write_csv};
-use kanegen_engine::output::{AtomicFile, AtomicPath};
+use kanegen_engine::output::AtomicFile;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 
 use crate::CliError;
 
@@ -153,15 +151,6 @@ pub fn run(args: &FrequenciesArgs) -> Result<(), CliError> {
 
 // ---- Campbell diagram ------------------------------------------------------
 
-static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-static REGISTER: Once = Once::new();
-
-fn register_font() {
-    REGISTER.call_once(|| {
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
-    });
-}
-
 const FIELD_COLOURS: [RGBColor; 4] = [
     RGBColor(0, 90, 181),
     RGBColor(200, 50, 40),
@@ -195,32 +184,34 @@ fn branches(c: &Computed, sweep: &Sweep, args: &FrequenciesArgs) -> Vec<Branch> 
 }
 
 fn write_plot(c: &Computed, args: &FrequenciesArgs, stem: &Path) -> Result<(), String> {
-    register_font();
     // CL and HDV always; a description file's panel too.
     let panels: Vec<usize> = (0..c.sweeps.len()).collect();
     let size = (700 * panels.len() as u32, 560);
-    let png = stem.with_extension("png");
-    let tmp = AtomicPath::new(&png);
-    {
-        let root = BitMapBackend::new(tmp.path(), size).into_drawing_area();
-        draw(&root, c, args, &panels)
-            .map_err(|e| format!("{}: cannot draw: {e}", png.display()))?;
-        root.present()
-            .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
+    crate::plot::write_drawing(
+        &Campbell {
+            c,
+            args,
+            panels: &panels,
+        },
+        size,
+        stem,
+    )
+}
+
+/// What [`write_plot`] draws.
+struct Campbell<'a> {
+    c: &'a Computed,
+    args: &'a FrequenciesArgs,
+    panels: &'a [usize],
+}
+
+impl crate::plot::Drawing for Campbell<'_> {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        draw(root, self.c, self.args, self.panels)
     }
-    tmp.commit()
-        .map_err(|e| format!("{}: cannot write: {e}", png.display()))?;
-    let svg_path = stem.with_extension("svg");
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        draw(&root, c, args, &panels)
-            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
-        root.present()
-            .map_err(|e| format!("{}: cannot draw: {e}", svg_path.display()))?;
-    }
-    kanegen_engine::output::write(&svg_path, svg.as_bytes())
-        .map_err(|e| format!("{}: cannot write: {e}", svg_path.display()))
 }
 
 fn draw<DB: DrawingBackend>(
