@@ -21,7 +21,7 @@
 //! Writing the equations in A instead of N keeps the transformation exact
 //! (nothing is linearized) and turns the prescribed motion into known
 //! inertia terms instead of time-dependent constraint values; see
-//! [`Model::residual`].
+//! the residual in `integrate.rs`.
 
 use nalgebra::{DMatrix, DVector};
 use std::num::NonZeroUsize;
