@@ -721,43 +721,14 @@ impl<'a> Checker<'a> {
         if self.expect(e, Ty::Vector, what, Ctx::default()).is_none() {
             return;
         }
-        let mut stack = vec![e];
-        while let Some(e) = stack.pop() {
-            match e {
-                Expr::Number { .. } => {}
-                Expr::Neg { expr, .. } => stack.push(expr),
-                Expr::Binary { lhs, rhs, .. } => {
-                    stack.push(rhs);
-                    stack.push(lhs);
-                }
-                Expr::Call { func, span, .. } => {
-                    self.error(
-                        Diagnostic::new(
-                            format!("{what} must be an expression of constants and basis vectors"),
-                            *span,
-                        )
-                        .with_label(format!("found a call to `{}`", func.text)),
-                    );
-                    return;
-                }
-                Expr::Ident(n) => match self.syms.get(&n.text).map(|s| s.kind) {
-                    Some(Kind::Constant | Kind::Basis) | None => {}
-                    Some(kind) => {
-                        let desc = kind.describe(&self.defs);
-                        self.error(
-                            Diagnostic::new(
-                                format!(
-                                    "{what} must be an expression of constants and basis vectors"
-                                ),
-                                n.span,
-                            )
-                            .with_label(format!("`{}` is {desc}", n.text)),
-                        );
-                        return;
-                    }
-                },
-            }
-        }
+        // `expect` has reported unknown names already.
+        self.only_names(
+            e,
+            what,
+            "constants and basis vectors",
+            |k| matches!(k, Kind::Constant | Kind::Basis),
+            false,
+        );
     }
 
     /// Free speeds, rigid bodies and loads.
@@ -1561,6 +1532,27 @@ impl<'a> Checker<'a> {
         } else {
             "constants".to_string()
         };
+        self.only_names(
+            e,
+            what,
+            &allowed,
+            |k| matches!(k, Kind::Constant) || (allow_var && matches!(k, Kind::Variable)),
+            true,
+        )
+    }
+
+    /// Requires every name in `e` to be of a kind `ok` accepts (no calls);
+    /// reports the first offender, leftmost first, as "`what` must be an
+    /// expression of `allowed`", and an unknown name only if
+    /// `report_unknown`.
+    fn only_names(
+        &mut self,
+        e: &Expr,
+        what: &str,
+        allowed: &str,
+        ok: impl Fn(Kind) -> bool,
+        report_unknown: bool,
+    ) -> bool {
         let mut stack = vec![e];
         while let Some(e) = stack.pop() {
             match e {
@@ -1582,8 +1574,7 @@ impl<'a> Checker<'a> {
                     return false;
                 }
                 Expr::Ident(n) => match self.syms.get(&n.text).map(|s| s.kind) {
-                    Some(Kind::Constant) => {}
-                    Some(Kind::Variable) if allow_var => {}
+                    Some(kind) if ok(kind) => {}
                     Some(kind) => {
                         let desc = kind.describe(&self.defs);
                         self.error(
@@ -1595,10 +1586,11 @@ impl<'a> Checker<'a> {
                         );
                         return false;
                     }
-                    None => {
+                    None if report_unknown => {
                         self.unknown_ident(n, Ctx::default());
                         return false;
                     }
+                    None => {}
                 },
             }
         }

@@ -382,6 +382,48 @@ pub enum Stability {
     Flutter,
 }
 
+/// The stability of the modes and their largest growth rate. A growth rate
+/// counts above `growth_tolerance` times the largest eigenvalue magnitude
+/// (at least `scale`); a growing real mode is divergence, a growing
+/// oscillating one flutter; otherwise `singular` (a zero stiffness
+/// eigenvalue) is marginal and a negative stiffness eigenvalue is
+/// gyroscopically stabilized.
+fn classify(
+    modes: &[Mode],
+    scale: f64,
+    options: &EigenOptions,
+    singular: bool,
+    negative_stiffness_count: usize,
+) -> (Stability, f64) {
+    let smax = modes
+        .iter()
+        .map(|m| m.eigenvalue.norm())
+        .fold(scale, f64::max);
+    let growth_rate = modes
+        .iter()
+        .map(|m| m.growth_rate)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let gtol = options.growth_tolerance * smax.max(f64::MIN_POSITIVE);
+    let stability = if growth_rate > gtol {
+        let worst = modes
+            .iter()
+            .max_by(|a, b| a.growth_rate.total_cmp(&b.growth_rate))
+            .map_or(0.0, |m| m.frequency);
+        if worst <= gtol {
+            Stability::Divergence
+        } else {
+            Stability::Flutter
+        }
+    } else if singular {
+        Stability::Marginal
+    } else if negative_stiffness_count > 0 {
+        Stability::GyroscopicallyStabilized
+    } else {
+        Stability::Stable
+    };
+    (stability, growth_rate)
+}
+
 impl Stability {
     /// Whether free vibration stays bounded (stable or gyroscopically
     /// stabilized).
@@ -793,32 +835,8 @@ impl SteadyModel {
                 .total_cmp(&b.frequency)
                 .then(b.growth_rate.total_cmp(&a.growth_rate))
         });
-        let smax = modes
-            .iter()
-            .map(|m| m.eigenvalue.norm())
-            .fold(0.0, f64::max);
-        let growth_rate = modes
-            .iter()
-            .map(|m| m.growth_rate)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let gtol = options.growth_tolerance * smax.max(f64::MIN_POSITIVE);
-        let stability = if growth_rate > gtol {
-            let worst = modes
-                .iter()
-                .max_by(|a, b| a.growth_rate.total_cmp(&b.growth_rate))
-                .map_or(0.0, |m| m.frequency);
-            if worst <= gtol {
-                Stability::Divergence
-            } else {
-                Stability::Flutter
-            }
-        } else if singular {
-            Stability::Marginal
-        } else if negative_stiffness_count > 0 {
-            Stability::GyroscopicallyStabilized
-        } else {
-            Stability::Stable
-        };
+        let (stability, growth_rate) =
+            classify(&modes, 0.0, options, singular, negative_stiffness_count);
         Ok(Analysis {
             modes,
             stability,
@@ -1616,30 +1634,9 @@ impl FreeSteadyModel {
         let min_stiffness_eigenvalue = stiff.eigenvalues.min();
         let negative_stiffness_count = stiff.eigenvalues.iter().filter(|&&l| l < -lam_tol).count();
 
-        let smax_all = modes
-            .iter()
-            .map(|m| m.eigenvalue.norm())
-            .fold(rigid_size, f64::max);
-        let growth_rate = modes
-            .iter()
-            .map(|m| m.growth_rate)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let gtol = options.growth_tolerance * smax_all.max(f64::MIN_POSITIVE);
-        let stability = if growth_rate > gtol {
-            let worst = modes
-                .iter()
-                .max_by(|a, b| a.growth_rate.total_cmp(&b.growth_rate))
-                .map_or(0.0, |m| m.frequency);
-            if worst <= gtol {
-                Stability::Divergence
-            } else {
-                Stability::Flutter
-            }
-        } else if negative_stiffness_count > 0 {
-            Stability::GyroscopicallyStabilized
-        } else {
-            Stability::Stable
-        };
+        // The rigid mode's zero eigenvalue is expected, not marginal.
+        let (stability, growth_rate) =
+            classify(&modes, rigid_size, options, false, negative_stiffness_count);
         let mut layout = self.layout.clone();
         for f in &self.free {
             layout.push(CoordinateBlock {

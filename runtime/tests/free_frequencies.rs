@@ -16,46 +16,15 @@ use kanegen_runtime::frequencies::{
     EigenOptions, FreeSteadyModel, SteadyModel, SteadyMotion, characteristic_frequency,
 };
 use kanegen_runtime::generic::Parameters;
-use kanegen_runtime::ir::DerivedSystem;
 
-const HUB_BEAM: &str = include_str!("../../examples/models/hub-beam.kane");
+#[path = "common/hub_beam.rs"]
+mod hub_beam;
+
+use hub_beam::{hub_beam, prescribed_spin};
+
 const L: f64 = 10.0;
 const RHO: f64 = 1.2;
 const EI: f64 = 1.4e4;
-
-fn hub_beam() -> DerivedSystem {
-    kanegen::derive_source(HUB_BEAM, "hub-beam.kane")
-        .unwrap()
-        .system
-}
-
-/// The same description with `w3` prescribed (no free speed, rigid body
-/// or torque).
-fn prescribed_spin() -> DerivedSystem {
-    let mut src = String::new();
-    let mut skip = false;
-    for line in HUB_BEAM.lines() {
-        let l = line.trim_start();
-        if l.starts_with("rigid hub") {
-            skip = true;
-        }
-        if skip {
-            if l.starts_with('}') {
-                skip = false;
-            }
-            continue;
-        }
-        if l.starts_with("free w3") || l.starts_with("torque T") {
-            continue;
-        }
-        src.push_str(&line.replace("EIyy, J;", "EIyy;"));
-        src.push('\n');
-    }
-    assert!(!src.contains("\nrigid ") && !src.contains("    free ") && !src.contains("\ntorque "));
-    kanegen::derive_source(&src, "hub-beam-prescribed.kane")
-        .unwrap()
-        .system
-}
 
 fn params(r: f64, j: f64, counts: [usize; 3]) -> Parameters {
     let c: BTreeMap<String, f64> = [

@@ -16,45 +16,14 @@ use kanegen_runtime::system::{FirstOrderSystem, Outputs};
 use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
 
-const HUB_BEAM: &str = include_str!("../../examples/models/hub-beam.kane");
+#[path = "common/hub_beam.rs"]
+mod hub_beam;
+
+use hub_beam::{hub_beam, prescribed_spin};
 
 const L: f64 = 10.0;
 const RHO: f64 = 1.2;
 const R: f64 = 0.5;
-
-fn hub_beam() -> DerivedSystem {
-    kanegen::derive_source(HUB_BEAM, "hub-beam.kane")
-        .unwrap()
-        .system
-}
-
-/// The same description with `w3` prescribed (no free speed, rigid body
-/// or torque): the prescribed-spin HDV model on a hub of radius `R`.
-fn prescribed_spin() -> DerivedSystem {
-    let mut src = String::new();
-    let mut skip = false;
-    for line in HUB_BEAM.lines() {
-        let l = line.trim_start();
-        if l.starts_with("rigid hub") {
-            skip = true;
-        }
-        if skip {
-            if l.starts_with('}') {
-                skip = false;
-            }
-            continue;
-        }
-        if l.starts_with("free w3") || l.starts_with("torque T") {
-            continue;
-        }
-        src.push_str(&line.replace("EIyy, J;", "EIyy;"));
-        src.push('\n');
-    }
-    assert!(!src.contains("\nrigid ") && !src.contains("    free ") && !src.contains("\ntorque "));
-    kanegen::derive_source(&src, "hub-beam-prescribed.kane")
-        .unwrap()
-        .system
-}
 
 fn params(constants: &[(&str, f64)], counts: [usize; 3]) -> Parameters {
     let mut c: BTreeMap<String, f64> = [

@@ -91,8 +91,8 @@ pub mod harness {
     use kanegen_runtime::ir::DerivedSystem;
     use kanegen_runtime::motion::MotionSource;
     use kanegen_runtime::profile::BoundMotion;
-    use kanegen_runtime::system::FirstOrderSystem;
-    use nalgebra::{DVector, DefaultAllocator, OVector, allocator::Allocator};
+    use kanegen_runtime::system::{FirstOrderSystem, Outputs};
+    use nalgebra::{DVector, DefaultAllocator, OMatrix, OVector, allocator::Allocator};
 
     /// The beam of the seed paper's Fig. 2 (as in `build.rs`).
     pub const BEAM: [(&str, f64); 5] = [
@@ -225,6 +225,66 @@ pub mod harness {
             .zip(mu)
             .map(|(f, c)| (f.name.as_str(), c))
             .collect()
+    }
+
+    /// The largest difference between a kernel's analytic
+    /// `jacobian_at_inplace` at `(t, y)` and central differences of its
+    /// `rhs_inplace` (step `1e-6 max(1, |y_j|)`), relative to the largest
+    /// Jacobian entry.
+    #[must_use]
+    pub fn jacobian_error<K: FirstOrderSystem>(kernel: &K, t: f64, y: &OVector<f64, K::Dim>) -> f64
+    where
+        DefaultAllocator: Allocator<K::Dim> + Allocator<K::Dim, K::Dim>,
+    {
+        let n = y.len();
+        let mut jac: OMatrix<f64, K::Dim, K::Dim> =
+            OMatrix::zeros_generic(kernel.dim(), kernel.dim());
+        kernel.jacobian_at_inplace(t, y, &mut jac);
+        let scale = jac.iter().fold(1e-300, |m: f64, v| m.max(v.abs()));
+        let (mut yp, mut ym, mut fp, mut fm) = (y.clone(), y.clone(), y.clone(), y.clone());
+        let mut worst = 0.0_f64;
+        for j in 0..n {
+            let h = 1e-6 * y[j].abs().max(1.0);
+            yp.copy_from(y);
+            ym.copy_from(y);
+            yp[j] += h;
+            ym[j] -= h;
+            kernel.rhs_inplace(t, &yp, &mut fp);
+            kernel.rhs_inplace(t, &ym, &mut fm);
+            for i in 0..n {
+                let fd = (fp[i] - fm[i]) / (2.0 * h);
+                worst = worst.max((jac[(i, j)] - fd).abs() / scale);
+            }
+        }
+        worst
+    }
+
+    /// The largest relative difference, output by output (matched by
+    /// name), between a kernel at `y` and the generic path at `yg`.
+    ///
+    /// # Panics
+    /// If a kernel output is missing from the generic system.
+    #[must_use]
+    pub fn output_error<K: Outputs, M: MotionSource>(
+        kernel: &K,
+        y: &OVector<f64, K::OutDim>,
+        generic: &GenericSystem<M>,
+        yg: &DVector<f64>,
+    ) -> f64
+    where
+        DefaultAllocator: Allocator<K::OutDim>,
+    {
+        let mut out = vec![0.0; kernel.output_names().len()];
+        kernel.outputs_inplace(y, &mut out);
+        let names = generic.output_names();
+        let mut outg = vec![0.0; names.len()];
+        generic.outputs_inplace(yg, &mut outg);
+        let mut worst = 0.0_f64;
+        for (k, name) in kernel.output_names().iter().enumerate() {
+            let j = names.iter().position(|x| x == name).expect("output");
+            worst = worst.max((out[k] - outg[j]).abs() / outg[j].abs().max(1e-300));
+        }
+        worst
     }
 
     /// For each kernel state index, the index of the same entry in a larger

@@ -13,9 +13,9 @@ use kanegen_runtime::generic::{GenericSystem, Parameters};
 use kanegen_runtime::integrate::{Method, SolverOptions, solve};
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::system::{FirstOrderSystem, Outputs};
-use kanegen_tests::harness::{BEAM, MotionFn, Rng, rel, state_map};
+use kanegen_tests::harness::{BEAM, MotionFn, Rng, jacobian_error, output_error, rel, state_map};
 use kanegen_tests::hub::{HubBeamCoast, HubBeamFull, HubBeamSlew};
-use nalgebra::{DVector, OMatrix, OVector, U1};
+use nalgebra::{DVector, OVector, U1};
 use std::sync::OnceLock;
 
 fn derived() -> &'static DerivedSystem {
@@ -128,36 +128,8 @@ where
         g.rhs_inplace(t, &yg, &mut dg);
         let b: Vec<f64> = map.iter().map(|&j| dg[j]).collect();
         w_rhs = w_rhs.max(rel(dy.as_slice(), &b, 1e-300));
-        let mut out = vec![0.0; kernel.output_names().len()];
-        kernel.outputs_inplace(&y, &mut out);
-        let mut outg = vec![0.0; g.output_names().len()];
-        g.outputs_inplace(&yg, &mut outg);
-        for (k, name) in kernel.output_names().iter().enumerate() {
-            let j = g
-                .output_names()
-                .iter()
-                .position(|x| x == name)
-                .expect("output");
-            w_out = w_out.max((out[k] - outg[j]).abs() / outg[j].abs().max(1e-300));
-        }
-        let mut jac: OMatrix<f64, K::Dim, K::Dim> =
-            OMatrix::zeros_generic(kernel.dim(), kernel.dim());
-        kernel.jacobian_at_inplace(t, &y, &mut jac);
-        let scale = jac.iter().fold(1e-300, |m: f64, v| m.max(v.abs()));
-        let (mut yp, mut ym, mut fp, mut fm) = (y.clone(), y.clone(), y.clone(), y.clone());
-        for j in 0..nn {
-            let h = 1e-6 * y[j].abs().max(1.0);
-            yp.copy_from(&y);
-            ym.copy_from(&y);
-            yp[j] += h;
-            ym[j] -= h;
-            kernel.rhs_inplace(t, &yp, &mut fp);
-            kernel.rhs_inplace(t, &ym, &mut fm);
-            for i in 0..nn {
-                let fd = (fp[i] - fm[i]) / (2.0 * h);
-                w_jac = w_jac.max((jac[(i, j)] - fd).abs() / scale);
-            }
-        }
+        w_out = w_out.max(output_error(kernel, &y, &g, &yg));
+        w_jac = w_jac.max(jacobian_error(kernel, t, &y));
     }
     eprintln!(
         "{label}: rhs {w_rhs:.1e}, outputs {w_out:.1e}, jacobian vs central differences {w_jac:.1e}"

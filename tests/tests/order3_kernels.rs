@@ -18,9 +18,11 @@ use kanegen_runtime::generic::GenericSystem;
 use kanegen_runtime::integrate::{Method, SolverOptions, solve};
 use kanegen_runtime::ir::DerivedSystem;
 use kanegen_runtime::system::{FirstOrderSystem, Outputs};
-use kanegen_tests::harness::{self, MotionFn, Rng, generic, modes3, rel, state_map};
+use kanegen_tests::harness::{
+    self, MotionFn, Rng, generic, jacobian_error, modes3, output_error, rel, state_map,
+};
 use kanegen_tests::hdv3::{HdvLateralTranslation, HdvSpinUp};
-use nalgebra::{DVector, OMatrix, OVector, U1};
+use nalgebra::{DVector, OVector, U1};
 use std::sync::OnceLock;
 
 /// The mode counts of the `hdv3` kernels in `build.rs`.
@@ -100,7 +102,7 @@ where
         .map(|b| (b.field.as_str(), b.offset, b.count))
         .collect();
     let map = state_map(coords, &full);
-    let (nn, ng) = (map.len(), 2 * g3.coordinate_count());
+    let ng = 2 * g3.coordinate_count();
     let mut rng = Rng(0x5eed_0003 ^ label.len() as u64);
     let (mut w_rhs, mut w_out, mut w_jac, mut nonlinear) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for sample in 0..12 {
@@ -118,38 +120,8 @@ where
         let b1: Vec<f64> = map.iter().map(|&j| d1[j]).collect();
         w_rhs = w_rhs.max(rel(dy.as_slice(), &b3, 1e-300));
         nonlinear = nonlinear.max(rel(&b1, &b3, 1e-300));
-        // Outputs by name (the tip's axial displacement has degree 4).
-        let mut out = vec![0.0; kernel.output_names().len()];
-        kernel.outputs_inplace(&y, &mut out);
-        let mut outg = vec![0.0; g3.output_names().len()];
-        g3.outputs_inplace(&yg, &mut outg);
-        for (k, name) in kernel.output_names().iter().enumerate() {
-            let j = g3
-                .output_names()
-                .iter()
-                .position(|x| x == name)
-                .expect("output");
-            w_out = w_out.max((out[k] - outg[j]).abs() / outg[j].abs().max(1e-300));
-        }
-        // Analytic Jacobian against central differences of the kernel's rhs.
-        let mut jac: OMatrix<f64, K::Dim, K::Dim> =
-            OMatrix::zeros_generic(kernel.dim(), kernel.dim());
-        kernel.jacobian_at_inplace(t, &y, &mut jac);
-        let scale = jac.iter().fold(1e-300, |m: f64, v| m.max(v.abs()));
-        let (mut yp, mut ym, mut fp, mut fm) = (y.clone(), y.clone(), y.clone(), y.clone());
-        for j in 0..nn {
-            let h = 1e-6 * y[j].abs().max(1.0);
-            yp.copy_from(&y);
-            ym.copy_from(&y);
-            yp[j] += h;
-            ym[j] -= h;
-            kernel.rhs_inplace(t, &yp, &mut fp);
-            kernel.rhs_inplace(t, &ym, &mut fm);
-            for i in 0..nn {
-                let fd = (fp[i] - fm[i]) / (2.0 * h);
-                w_jac = w_jac.max((jac[(i, j)] - fd).abs() / scale);
-            }
-        }
+        w_out = w_out.max(output_error(kernel, &y, &g3, &yg));
+        w_jac = w_jac.max(jacobian_error(kernel, t, &y));
     }
     eprintln!(
         "{label}: rhs {w_rhs:.1e}, outputs {w_out:.1e}, jacobian vs central differences \
